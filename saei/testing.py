@@ -1,0 +1,184 @@
+"""Hypothesis strategies for property tests of tabular MDPs and the surrogate interface.
+
+Import this module explicitly (``from saei.testing import mdps``); it needs
+``hypothesis``, which ``import saei`` never imports. :func:`mdps` draws
+:class:`~saei.mdp.TabularMDP` instances of a chosen size, discount and
+transition density; ``terminating=True`` gives MDPs in which every policy
+reaches a terminal state with probability 1, so ``gamma = 1`` is allowed.
+:func:`stochastic_policies` draws policy matrices for a given MDP. Probabilities
+are ratios of small integers, so shrunk counterexamples stay readable.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from saei.mdp import FloatArray, TabularMDP
+
+__all__ = ["MIN_TERMINATION", "mdps", "stochastic_policies"]
+
+#: In a ``terminating=True`` MDP, every non-terminal step ends the episode with
+#: at least this probability, so expected episode lengths are at most 10.
+MIN_TERMINATION = 0.1
+_MAX_WEIGHT = 10
+
+
+def _check_count(value: object, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name} must be an int, received {value!r}")
+    if value < 1:
+        raise ValueError(f"{name} must be >= 1, received {value}")
+    return int(value)
+
+
+def _check_range(low: object, high: object, name: str) -> tuple[int, int]:
+    lo, hi = _check_count(low, f"min_{name}"), _check_count(high, f"max_{name}")
+    if lo > hi:
+        raise ValueError(f"min_{name} must be <= max_{name}, received {lo} > {hi}")
+    return lo, hi
+
+
+def _distributions(draw: st.DrawFn, shape: tuple[int, ...], sparse: bool) -> FloatArray:
+    """Rows of probability vectors along the last axis, mostly zeros when ``sparse``."""
+    if not sparse:
+        weights = draw(hnp.arrays(np.int64, shape, elements=st.integers(1, _MAX_WEIGHT)))
+    else:
+        elements = st.integers(0, _MAX_WEIGHT)
+        weights = draw(hnp.arrays(np.int64, shape, elements=elements, fill=st.just(0)))
+        anchor = draw(
+            hnp.arrays(np.int64, shape[:-1] + (1,), elements=st.integers(0, shape[-1] - 1))
+        )
+        np.put_along_axis(weights, anchor, np.take_along_axis(weights, anchor, -1) + 1, -1)
+    rows: FloatArray = weights / weights.sum(axis=-1, keepdims=True)
+    return rows
+
+
+def _gammas(gamma: float | None, terminating: bool) -> st.SearchStrategy[float]:
+    if gamma is not None:
+        return st.just(gamma)
+    if terminating:
+        return st.one_of(st.just(1.0), st.floats(0.0, 1.0))
+    return st.floats(0.0, 0.95)
+
+
+@st.composite
+def _mdps(
+    draw: st.DrawFn,
+    states: tuple[int, int],
+    actions: tuple[int, int],
+    gammas: st.SearchStrategy[float],
+    sparse: bool | None,
+    terminating: bool,
+    reward_bound: float,
+) -> TabularMDP:
+    n_states, n_actions = draw(st.integers(*states)), draw(st.integers(*actions))
+    is_sparse = draw(st.booleans()) if sparse is None else sparse
+    P = _distributions(draw, (n_states, n_actions, n_states), is_sparse)
+    rewards = st.floats(-reward_bound, reward_bound, allow_subnormal=False)
+    R = draw(hnp.arrays(np.float64, (n_states, n_actions), elements=rewards))
+    if terminating:
+        goal = n_states - 1
+        stop = draw(st.floats(MIN_TERMINATION, 1.0))
+        P = (1.0 - stop) * P
+        P[..., goal] += stop
+        P[goal] = np.eye(n_states)[goal]
+        R[goal] = 0.0
+    initial = _distributions(draw, (n_states,), sparse=True)
+    return TabularMDP(P, R, draw(gammas), initial)
+
+
+def mdps(
+    *,
+    min_states: int = 1,
+    max_states: int = 5,
+    min_actions: int = 1,
+    max_actions: int = 3,
+    gamma: float | None = None,
+    sparse: bool | None = None,
+    terminating: bool = False,
+    reward_bound: float = 1.0,
+) -> st.SearchStrategy[TabularMDP]:
+    """Strategy for random :class:`~saei.mdp.TabularMDP` instances.
+
+    Transition rows are dense (every next state possible) or sparse (mostly
+    one or two next states); rewards are floats in ``[-reward_bound,
+    reward_bound]``; the start distribution is drawn too. With
+    ``terminating=True`` the last state is terminal and every other step moves
+    there with probability at least :data:`MIN_TERMINATION`, so every policy
+    terminates and ``gamma`` may be 1.
+
+    Args:
+        min_states: fewest states, >= 1.
+        max_states: most states.
+        min_actions: fewest actions, >= 1.
+        max_actions: most actions.
+        gamma: a fixed discount in ``[0, 1]``; ``None`` draws one from
+            ``[0, 0.95]``, or from ``[0, 1]`` (1 often) when ``terminating``.
+        sparse: ``True`` sparse rows, ``False`` dense, ``None`` either.
+        terminating: whether every policy must terminate (needed for ``gamma = 1``).
+        reward_bound: the largest absolute reward, > 0.
+
+    Returns:
+        A hypothesis strategy of ``TabularMDP``.
+
+    Example:
+        >>> from hypothesis import given
+        >>> @given(mdps(max_states=3, terminating=True, gamma=1.0))
+        ... def test_values_are_finite(mdp):
+        ...     assert np.isfinite(mdp.value_iteration().V).all()
+        >>> test_values_are_finite()
+    """
+    states = _check_range(min_states, max_states, "states")
+    actions = _check_range(min_actions, max_actions, "actions")
+    if gamma is not None:
+        if isinstance(gamma, bool) or not isinstance(gamma, numbers.Real):
+            raise TypeError(f"gamma must be a real number or None, received {gamma!r}")
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma must be in [0, 1], received {gamma!r}")
+        if gamma == 1.0 and not terminating:
+            raise ValueError(
+                "gamma=1 needs terminating=True: otherwise a drawn policy may never "
+                "terminate and have no value"
+            )
+    if not (isinstance(reward_bound, numbers.Real) and 0.0 < reward_bound < np.inf):
+        raise ValueError(f"reward_bound must be finite and > 0, received {reward_bound!r}")
+    strategy: st.SearchStrategy[TabularMDP] = _mdps(
+        states, actions, _gammas(gamma, terminating), sparse, terminating, float(reward_bound)
+    )
+    return strategy
+
+
+@st.composite
+def _policies(draw: st.DrawFn, mdp: TabularMDP) -> FloatArray:
+    return _distributions(draw, (mdp.n_states, mdp.n_actions), draw(st.booleans()))
+
+
+def stochastic_policies(mdp: TabularMDP) -> st.SearchStrategy[FloatArray]:
+    """Strategy for stochastic policies of ``mdp``: ``(S, A)`` matrices with rows on the simplex.
+
+    Rows are dense (every action possible) or sparse, down to deterministic
+    one-hot rows, so vertices and edges of the simplex are drawn too.
+
+    Args:
+        mdp: the MDP whose states and actions size the matrix.
+
+    Returns:
+        A hypothesis strategy of float64 arrays of shape ``(S, A)``.
+
+    Example:
+        >>> from hypothesis import given
+        >>> from saei.mdp import TabularMDP
+        >>> mdp = TabularMDP([[[1.0]]], [[1.0]], gamma=0.5)
+        >>> @given(stochastic_policies(mdp))
+        ... def test_value(policy):
+        ...     assert mdp.evaluate(policy)[0] == 2.0
+        >>> test_value()
+    """
+    if not isinstance(mdp, TabularMDP):
+        raise TypeError(f"mdp must be a TabularMDP, received {type(mdp).__name__}")
+    strategy: st.SearchStrategy[FloatArray] = _policies(mdp)
+    return strategy
