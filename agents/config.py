@@ -1,0 +1,243 @@
+"""Hyperparameters: one dataclass per algorithm, with the paper's defaults.
+
+The classic-control defaults are the paper's (Wang & Jing, "Experiment"):
+Adam, learning rate 5e-4, gamma 1.0, a hard target update every 1000 steps,
+epsilon annealed linearly from 1.0 to 0.02 over the first 100000 steps, 64-unit
+tanh layers. What the paper leaves to the OpenAI-baselines DQN it follows is
+taken from there: replay 50000, batch 32, learning starts at 1000, one update
+per environment step.
+
+For Atari the paper says only "the setup is almost the same" with the Nature
+DQN convolutional torso and 512-unit ReLU layers. :func:`atari_overrides`
+holds the few values that must differ on Atari for learning to be sane
+(discount 0.99 instead of 1.0 with episodes of thousands of steps, the
+baselines Atari learning rate, replay size and update frequency).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+ALGORITHMS = ("psadpg", "dqn")
+CRITICS = ("expected", "concat", "concat-linear")
+STORES = ("onehot", "probs")
+LOSSES = ("mse", "huber")
+
+
+@dataclass
+class CommonConfig:
+    """Settings shared by every algorithm: environment, loop, replay, schedule.
+
+    Args:
+        env_id: Gymnasium id of the task env (discrete actions), e.g. ``Acrobot-v1``
+            or ``ALE/Amidar-v5``.
+        total_steps: environment steps to train for.
+        seed: seeds the networks, the replay sampling, the env and its sampling.
+        lr: Adam learning rate (actor and critic alike).
+        gamma: discount factor.
+        buffer_size: replay capacity in transitions.
+        batch_size: minibatch size.
+        learning_starts: environment steps before the first update.
+        train_freq: one update every ``train_freq`` environment steps.
+        target_update: steps between target-network updates.
+        tau: target update coefficient; 1.0 is the paper's hard copy.
+        eps_start: initial exploration epsilon.
+        eps_end: final exploration epsilon.
+        eps_steps: steps over which epsilon is annealed linearly.
+        n_step: length of the bootstrapped return (1 is the paper's TD(0)).
+        hidden: width of the fully connected layers (64 classic, 512 Atari).
+        loss: critic / Q loss, ``mse`` (Algorithm 1) or ``huber`` (baselines DQN).
+        grad_clip: max gradient norm, 0 for none.
+        clip_rewards: clip rewards to their sign for learning (Atari); logged
+            returns are always the true ones.
+        checkpoint_every: steps between checkpoints (0: only at the end / on a signal).
+        torch_threads: ``torch.set_num_threads``; 1 is fastest for these small nets.
+
+    Example:
+        >>> CommonConfig().lr, CommonConfig().gamma, CommonConfig().eps_steps
+        (0.0005, 1.0, 100000)
+    """
+
+    env_id: str = "Acrobot-v1"
+    total_steps: int = 200_000
+    seed: int = 0
+    lr: float = 5e-4
+    gamma: float = 1.0
+    buffer_size: int = 50_000
+    batch_size: int = 32
+    learning_starts: int = 1_000
+    train_freq: int = 1
+    target_update: int = 1_000
+    tau: float = 1.0
+    eps_start: float = 1.0
+    eps_end: float = 0.02
+    eps_steps: int = 100_000
+    n_step: int = 1
+    hidden: int = 64
+    loss: str = "mse"
+    grad_clip: float = 0.0
+    clip_rewards: bool = False
+    checkpoint_every: int = 10_000
+    torch_threads: int = 1
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first setting that is out of range.
+
+        Example:
+            >>> CommonConfig(batch_size=0).validate()
+            Traceback (most recent call last):
+            ...
+            ValueError: batch_size must be >= 1, got 0
+        """
+        positive = ("total_steps", "buffer_size", "batch_size", "train_freq", "target_update")
+        for name in (*positive, "n_step", "hidden", "torch_threads"):
+            value = getattr(self, name)
+            if value < 1:
+                raise ValueError(f"{name} must be >= 1, got {value}")
+        for name in ("learning_starts", "eps_steps", "checkpoint_every", "seed"):
+            value = getattr(self, name)
+            if value < 0:
+                raise ValueError(f"{name} must be >= 0, got {value}")
+        if not 0.0 <= self.gamma <= 1.0:
+            raise ValueError(f"gamma must be in [0, 1], got {self.gamma}")
+        if not 0.0 < self.tau <= 1.0:
+            raise ValueError(f"tau must be in (0, 1], got {self.tau}")
+        for name in ("eps_start", "eps_end"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {value}")
+        if self.lr <= 0:
+            raise ValueError(f"lr must be > 0, got {self.lr}")
+        if self.grad_clip < 0:
+            raise ValueError(f"grad_clip must be >= 0, got {self.grad_clip}")
+        if self.loss not in LOSSES:
+            raise ValueError(f"loss must be one of {LOSSES}, got {self.loss!r}")
+        if self.buffer_size < self.batch_size:
+            raise ValueError(
+                f"buffer_size ({self.buffer_size}) must be >= batch_size ({self.batch_size})"
+            )
+
+
+@dataclass
+class PSADPGConfig(CommonConfig):
+    """PSADPG: DDPG on the surrogate interface with a softmax actor.
+
+    Args:
+        critic: ``expected`` (Q(s, p) = p . q(s), the default), ``concat`` (the
+            paper's state-embedding merged with p, with a nonlinearity after the
+            merge) or ``concat-linear`` (the paper read literally: no nonlinearity
+            after the merge, so Q = f(s) + c . p; kept only to show its defect).
+        store: ``onehot`` stores the one-hot of the sampled task action (the
+            paper's choice); ``probs`` stores the probability vector it was sampled
+            from (ablation).
+
+    Example:
+        >>> PSADPGConfig().critic, PSADPGConfig().store
+        ('expected', 'onehot')
+    """
+
+    critic: str = "expected"
+    store: str = "onehot"
+
+    def validate(self) -> None:
+        """Check the common settings and the PSADPG ones.
+
+        Example:
+            >>> PSADPGConfig(critic="linear").validate()
+            Traceback (most recent call last):
+            ...
+            ValueError: critic must be one of ('expected', 'concat', 'concat-linear'), got 'linear'
+        """
+        super().validate()
+        if self.critic not in CRITICS:
+            raise ValueError(f"critic must be one of {CRITICS}, got {self.critic!r}")
+        if self.store not in STORES:
+            raise ValueError(f"store must be one of {STORES}, got {self.store!r}")
+
+
+@dataclass
+class DQNConfig(CommonConfig):
+    """DQN baseline with the same torso and defaults as PSADPG.
+
+    Args:
+        double: Double-DQN targets.
+        dueling: dueling head.
+
+    Example:
+        >>> DQNConfig().loss, DQNConfig(double=True).double
+        ('huber', True)
+    """
+
+    loss: str = "huber"
+    double: bool = False
+    dueling: bool = False
+
+
+CONFIGS: dict[str, type[CommonConfig]] = {"psadpg": PSADPGConfig, "dqn": DQNConfig}
+
+
+def atari_overrides() -> dict[str, Any]:
+    """Defaults that replace the classic-control ones on Atari envs.
+
+    Example:
+        >>> atari_overrides()["hidden"]
+        512
+    """
+    return {
+        "hidden": 512,
+        "lr": 1e-4,
+        "gamma": 0.99,
+        "buffer_size": 100_000,
+        "learning_starts": 10_000,
+        "train_freq": 4,
+        "eps_end": 0.01,
+        "clip_rewards": True,
+        "checkpoint_every": 50_000,
+    }
+
+
+def make_config(algo: str, **overrides: Any) -> CommonConfig:
+    """Build and validate the config of ``algo`` with ``overrides`` applied.
+
+    Args:
+        algo: ``psadpg`` or ``dqn``.
+        **overrides: field values; unknown names raise ``TypeError``.
+
+    Example:
+        >>> make_config("dqn", double=True).double
+        True
+    """
+    if algo not in CONFIGS:
+        raise ValueError(f"unknown algorithm {algo!r}; expected one of {ALGORITHMS}")
+    cls = CONFIGS[algo]
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise TypeError(f"unknown {algo} settings: {', '.join(unknown)}")
+    cfg = cls(**overrides)
+    cfg.validate()
+    return cfg
+
+
+def config_fields(algo: str) -> list[dataclasses.Field[Any]]:
+    """The dataclass fields of ``algo``'s config (used to build CLI flags).
+
+    Example:
+        >>> "critic" in [f.name for f in config_fields("psadpg")]
+        True
+    """
+    return list(dataclasses.fields(CONFIGS[algo]))
+
+
+__all__ = [
+    "ALGORITHMS",
+    "CommonConfig",
+    "DQNConfig",
+    "PSADPGConfig",
+    "atari_overrides",
+    "config_fields",
+    "field",
+    "make_config",
+]

@@ -1,0 +1,438 @@
+"""Replay buffers in NumPy: uniform, n-step, and an Atari frame buffer.
+
+All buffers share one interface: ``add(obs, action, reward, next_obs,
+terminated, truncated)`` and ``sample(batch_size) -> Batch``. The batch holds
+torch tensors that are views of preallocated NumPy arrays (no allocation per
+update beyond the sampled indices); they are overwritten by the next
+``sample`` call.
+
+The bootstrapped target of a sampled transition is
+``reward + discount * (1 - terminated) * V(next_obs)``: ``discount`` is gamma**k
+for a k-step return, and a *truncated* episode end keeps its bootstrap (only
+``terminated`` cuts it), which the paper omits.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch
+
+
+class Batch(NamedTuple):
+    """A minibatch of transitions as torch tensors."""
+
+    obs: torch.Tensor
+    action: torch.Tensor
+    reward: torch.Tensor
+    next_obs: torch.Tensor
+    terminated: torch.Tensor
+    discount: torch.Tensor
+
+
+class ReplayBuffer:
+    """Uniform replay of (obs, action, reward, next_obs, terminated, discount).
+
+    Args:
+        capacity: number of transitions kept (oldest overwritten first).
+        obs_shape: shape of one observation.
+        action_shape: shape of one stored action (``()`` for a DQN index,
+            ``(n,)`` for a PSADPG one-hot or probability vector).
+        gamma: discount; each transition stores ``gamma ** k`` for its k-step return.
+        obs_dtype: observation dtype.
+        action_dtype: stored action dtype.
+        seed: seeds the sampling generator.
+
+    Example:
+        >>> buf = ReplayBuffer(4, (2,), (), gamma=0.9, action_dtype=np.int64, seed=0)
+        >>> for t in range(6):
+        ...     buf.add(np.full(2, t), t % 2, 1.0, np.full(2, t + 1), False, False)
+        >>> len(buf)
+        4
+        >>> b = buf.sample(3)
+        >>> b.obs.shape, [round(d, 6) for d in b.discount.tolist()]
+        (torch.Size([3, 2]), [0.9, 0.9, 0.9])
+    """
+
+    def __init__(
+        self,
+        capacity: int,
+        obs_shape: tuple[int, ...],
+        action_shape: tuple[int, ...],
+        gamma: float = 1.0,
+        obs_dtype: Any = np.float32,
+        action_dtype: Any = np.float32,
+        seed: int | None = None,
+    ) -> None:
+        if capacity < 1:
+            raise ValueError(f"capacity must be >= 1, got {capacity}")
+        self.capacity = int(capacity)
+        self.gamma = float(gamma)
+        self.obs = np.zeros((capacity, *obs_shape), dtype=obs_dtype)
+        self.next_obs = np.zeros((capacity, *obs_shape), dtype=obs_dtype)
+        self.action = np.zeros((capacity, *action_shape), dtype=action_dtype)
+        self.reward = np.zeros(capacity, dtype=np.float32)
+        self.terminated = np.zeros(capacity, dtype=np.float32)
+        self.discount = np.zeros(capacity, dtype=np.float32)
+        self.ptr = 0
+        self.size = 0
+        self.rng = np.random.default_rng(seed)
+        self._out: dict[int, tuple[dict[str, np.ndarray], Batch]] = {}
+
+    def __len__(self) -> int:
+        return self.size
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the stored arrays."""
+        arrays = (self.obs, self.next_obs, self.action, self.reward, self.terminated)
+        return sum(a.nbytes for a in arrays) + self.discount.nbytes
+
+    def add(
+        self,
+        obs: np.ndarray,
+        action: Any,
+        reward: float,
+        next_obs: np.ndarray,
+        terminated: bool,
+        truncated: bool,
+        discount: float | None = None,
+    ) -> None:
+        """Store one transition; ``discount`` defaults to gamma (a 1-step return)."""
+        i = self.ptr
+        self.obs[i] = obs
+        self.action[i] = action
+        self.reward[i] = reward
+        self.next_obs[i] = next_obs
+        self.terminated[i] = terminated
+        self.discount[i] = self.gamma if discount is None else discount
+        self.ptr = i + 1 if i + 1 < self.capacity else 0
+        if self.size < self.capacity:
+            self.size += 1
+
+    def _buffers(self, batch_size: int) -> tuple[dict[str, np.ndarray], Batch]:
+        cached = self._out.get(batch_size)
+        if cached is None:
+            arrays = {
+                name: np.zeros(
+                    (batch_size, *getattr(self, name).shape[1:]), getattr(self, name).dtype
+                )
+                for name in ("obs", "action", "reward", "next_obs", "terminated", "discount")
+            }
+            batch = Batch(**{k: torch.from_numpy(v) for k, v in arrays.items()})
+            cached = self._out[batch_size] = (arrays, batch)
+        return cached
+
+    def sample(self, batch_size: int) -> Batch:
+        """Uniformly sample ``batch_size`` transitions (with replacement)."""
+        if self.size == 0:
+            raise ValueError("cannot sample from an empty replay buffer")
+        idx = self.rng.integers(0, self.size, size=batch_size)
+        arrays, batch = self._buffers(batch_size)
+        for name, out in arrays.items():
+            np.take(getattr(self, name), idx, axis=0, out=out)
+        return batch
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to restore the buffer exactly (contents and RNG)."""
+        n = self.size
+        return {
+            "ptr": self.ptr,
+            "size": n,
+            "rng": self.rng.bit_generator.state,
+            **{
+                k: getattr(self, k)[:n].copy()
+                for k in ("obs", "next_obs", "action", "reward", "terminated", "discount")
+            },
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state_dict` saved."""
+        n = int(state["size"])
+        if n > self.capacity:
+            raise ValueError(f"saved buffer holds {n} transitions, capacity is {self.capacity}")
+        for k in ("obs", "next_obs", "action", "reward", "terminated", "discount"):
+            getattr(self, k)[:n] = state[k]
+        self.ptr, self.size = int(state["ptr"]), n
+        self.rng.bit_generator.state = state["rng"]
+
+
+class NStepWriter:
+    """Turns 1-step transitions into n-step ones before they reach a buffer.
+
+    Transition t is stored once rewards r_t..r_{t+n-1} are known, as
+    (s_t, a_t, sum_k gamma**k r_{t+k}, s_{t+n}, terminated, gamma**n). At an
+    episode end the remaining transitions are flushed with shorter returns;
+    after a termination they do not bootstrap, after a truncation they
+    bootstrap from the final observation with gamma**k.
+
+    Args:
+        buffer: the :class:`ReplayBuffer` to write into.
+        n: return length (1 passes transitions straight through).
+        gamma: discount.
+
+    Example:
+        >>> buf = ReplayBuffer(10, (1,), (), gamma=0.5, action_dtype=np.int64)
+        >>> w = NStepWriter(buf, 2, 0.5)
+        >>> w.add(np.zeros(1), 0, 1.0, np.ones(1), False, False)
+        >>> w.add(np.ones(1), 0, 1.0, np.full(1, 2.0), False, False)
+        >>> buf.reward[0], buf.discount[0], buf.next_obs[0, 0]
+        (np.float32(1.5), np.float32(0.25), np.float32(2.0))
+    """
+
+    def __init__(self, buffer: ReplayBuffer, n: int, gamma: float) -> None:
+        if n < 1:
+            raise ValueError(f"n must be >= 1, got {n}")
+        self.buffer = buffer
+        self.n = n
+        self.gamma = gamma
+        self.pending: deque[tuple[np.ndarray, Any, float]] = deque()
+
+    def add(
+        self,
+        obs: np.ndarray,
+        action: Any,
+        reward: float,
+        next_obs: np.ndarray,
+        terminated: bool,
+        truncated: bool,
+    ) -> None:
+        """Add one environment step."""
+        if self.n == 1:
+            self.buffer.add(obs, action, reward, next_obs, terminated, truncated)
+            return
+        self.pending.append((np.array(obs, copy=True), np.array(action, copy=True), float(reward)))
+        if len(self.pending) == self.n:
+            self._emit(next_obs, terminated)
+        if terminated or truncated:
+            while self.pending:
+                self._emit(next_obs, terminated)
+
+    def _emit(self, next_obs: np.ndarray, terminated: bool) -> None:
+        ret = 0.0
+        for k, (_, _, r) in enumerate(self.pending):
+            ret += (self.gamma**k) * r
+        obs, action, _ = self.pending.popleft()
+        k = len(self.pending) + 1
+        self.buffer.add(obs, action, ret, next_obs, terminated, False, self.gamma**k)
+
+    def state_dict(self) -> dict[str, Any]:
+        """The transitions still waiting for their return."""
+        return {"pending": list(self.pending)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state_dict` saved."""
+        self.pending = deque(state["pending"])
+
+
+class FrameReplayBuffer:
+    """Atari replay that stores each 84x84 uint8 frame once.
+
+    A slot holds the newest frame of the observation a transition started from,
+    plus the action, reward, termination flag and the frame's position in its
+    episode (capped at ``stack - 1``). A stack is rebuilt from the slot and the
+    ``stack - 1`` before it; frames from before the episode start are replaced
+    by the episode's first frame, which is what Gymnasium's
+    ``FrameStackObservation`` (padding ``"reset"``) returns, so the rebuilt
+    stacks equal the observations exactly. The next observation of slot ``i``
+    is the stack at slot ``i + 1``. At an episode end one extra slot stores the
+    final frame (never sampled as a transition), so truncated episodes can still
+    bootstrap. About 7.1 KB per transition: 1M transitions in ~7.1 GB.
+
+    Args:
+        capacity: number of slots.
+        n_actions_shape: shape of one stored action (``()`` for an index).
+        gamma: discount (1-step returns only).
+        stack: frames per observation.
+        frame_shape: shape of one frame.
+        action_dtype: stored action dtype.
+        seed: seeds the sampling generator.
+
+    Example:
+        >>> buf = FrameReplayBuffer(100, (), gamma=0.99, stack=4, frame_shape=(2, 2),
+        ...                         action_dtype=np.int64, seed=0)
+        >>> first = np.zeros((4, 2, 2), np.uint8)  # reset obs: 4 copies of frame 0
+        >>> nxt = np.concatenate([first[1:], np.ones((1, 2, 2), np.uint8)])
+        >>> buf.add(first, 1, 0.0, nxt, False, False)
+        >>> buf.add(nxt, 0, 1.0, nxt, True, False)
+        >>> b = buf.sample(8)
+        >>> bool((b.next_obs[:, -1] >= b.obs[:, -1]).all())
+        True
+    """
+
+    def __init__(
+        self,
+        capacity: int,
+        n_actions_shape: tuple[int, ...],
+        gamma: float = 0.99,
+        stack: int = 4,
+        frame_shape: tuple[int, ...] = (84, 84),
+        action_dtype: Any = np.int64,
+        seed: int | None = None,
+    ) -> None:
+        if capacity < stack + 2:
+            raise ValueError(f"capacity must be >= stack + 2 = {stack + 2}, got {capacity}")
+        self.capacity = int(capacity)
+        self.gamma = float(gamma)
+        self.stack = int(stack)
+        self.frames = np.zeros((capacity, *frame_shape), dtype=np.uint8)
+        self.action = np.zeros((capacity, *n_actions_shape), dtype=action_dtype)
+        self.reward = np.zeros(capacity, dtype=np.float32)
+        self.terminated = np.zeros(capacity, dtype=np.float32)
+        self.pos = np.zeros(capacity, dtype=np.uint8)
+        self.valid = np.zeros(capacity, dtype=bool)
+        self.ptr = 0
+        self.size = 0
+        self._episode_pos = 0
+        self._new_episode = True
+        self.rng = np.random.default_rng(seed)
+        self._back = np.arange(self.stack - 1, -1, -1, dtype=np.int64)
+        self._out: dict[int, tuple[dict[str, np.ndarray], Batch]] = {}
+
+    def __len__(self) -> int:
+        return self.size
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the stored arrays."""
+        arrays = (self.frames, self.action, self.reward, self.terminated, self.pos, self.valid)
+        return sum(a.nbytes for a in arrays)
+
+    @property
+    def bytes_per_transition(self) -> float:
+        """Storage per slot, i.e. per transition when episodes are long."""
+        return self.nbytes / self.capacity
+
+    def _write(
+        self, frame: np.ndarray, action: Any, reward: float, terminated: bool, valid: bool
+    ) -> None:
+        i = self.ptr
+        self.frames[i] = frame
+        self.action[i] = action
+        self.reward[i] = reward
+        self.terminated[i] = terminated
+        self.pos[i] = min(self._episode_pos, self.stack - 1)
+        self.valid[i] = valid
+        self.ptr = i + 1 if i + 1 < self.capacity else 0
+        if self.size < self.capacity:
+            self.size += 1
+
+    def add(
+        self,
+        obs: np.ndarray,
+        action: Any,
+        reward: float,
+        next_obs: np.ndarray,
+        terminated: bool,
+        truncated: bool,
+    ) -> None:
+        """Store one step; ``obs``/``next_obs`` are (stack, H, W) uint8 stacks."""
+        if self._new_episode:
+            self._episode_pos = 0
+            self._new_episode = False
+        self._write(obs[-1], action, reward, terminated, True)
+        self._episode_pos += 1
+        if terminated or truncated:
+            self._write(next_obs[-1], 0, 0.0, False, False)
+            self._new_episode = True
+
+    def abandon_episode(self) -> None:
+        """Drop the unfinished episode's last transition (its next frame is unknown).
+
+        Used when training resumes without the env's state and starts a new episode.
+        """
+        if not self._new_episode and self.size > 0:
+            self.valid[(self.ptr - 1) % self.capacity] = False
+        self._new_episode = True
+
+    def _stack_index(self, idx: np.ndarray) -> np.ndarray:
+        back = np.minimum(self._back[None, :], self.pos[idx][:, None].astype(np.int64))
+        return (idx[:, None] - back) % self.capacity
+
+    def _buffers(self, batch_size: int) -> tuple[dict[str, np.ndarray], Batch]:
+        cached = self._out.get(batch_size)
+        if cached is None:
+            shape = (batch_size, self.stack, *self.frames.shape[1:])
+            arrays = {
+                "obs": np.zeros(shape, np.uint8),
+                "action": np.zeros((batch_size, *self.action.shape[1:]), self.action.dtype),
+                "reward": np.zeros(batch_size, np.float32),
+                "next_obs": np.zeros(shape, np.uint8),
+                "terminated": np.zeros(batch_size, np.float32),
+                "discount": np.full(batch_size, self.gamma, np.float32),
+            }
+            batch = Batch(**{k: torch.from_numpy(v) for k, v in arrays.items()})
+            cached = self._out[batch_size] = (arrays, batch)
+        return cached
+
+    def sampleable(self, idx: np.ndarray) -> np.ndarray:
+        """Which slots can be sampled: a transition whose stacks are all still stored."""
+        age = (self.ptr - 1 - idx) % self.capacity
+        lookback = np.minimum(self.pos[idx], self.stack - 1)
+        ok: np.ndarray = self.valid[idx] & (age >= 1) & (age + lookback < self.size)
+        return ok
+
+    def sample(self, batch_size: int) -> Batch:
+        """Uniformly sample ``batch_size`` sampleable transitions."""
+        if not self.valid[: self.size].any() or self.size < 2:
+            raise ValueError("cannot sample from an empty replay buffer")
+        idx = self.rng.integers(0, self.size, size=batch_size)
+        bad = ~self.sampleable(idx)
+        for _ in range(1000):
+            if not bad.any():
+                break
+            idx[bad] = self.rng.integers(0, self.size, size=int(bad.sum()))
+            bad = ~self.sampleable(idx)
+        else:
+            raise ValueError("no sampleable transition in the replay buffer")
+        arrays, batch = self._buffers(batch_size)
+        flat = self.frames.shape[1:]
+        np.take(
+            self.frames,
+            self._stack_index(idx).ravel(),
+            axis=0,
+            out=arrays["obs"].reshape(-1, *flat),
+        )
+        nxt = (idx + 1) % self.capacity
+        np.take(
+            self.frames,
+            self._stack_index(nxt).ravel(),
+            axis=0,
+            out=arrays["next_obs"].reshape(-1, *flat),
+        )
+        np.take(self.action, idx, axis=0, out=arrays["action"])
+        np.take(self.reward, idx, out=arrays["reward"])
+        np.take(self.terminated, idx, out=arrays["terminated"])
+        return batch
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to restore the buffer exactly."""
+        n = self.size
+        return {
+            "ptr": self.ptr,
+            "size": n,
+            "episode_pos": self._episode_pos,
+            "new_episode": self._new_episode,
+            "rng": self.rng.bit_generator.state,
+            **{
+                k: getattr(self, k)[:n].copy()
+                for k in ("frames", "action", "reward", "terminated", "pos", "valid")
+            },
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state_dict` saved."""
+        n = int(state["size"])
+        if n > self.capacity:
+            raise ValueError(f"saved buffer holds {n} slots, capacity is {self.capacity}")
+        for k in ("frames", "action", "reward", "terminated", "pos", "valid"):
+            getattr(self, k)[:n] = state[k]
+        self.ptr, self.size = int(state["ptr"]), n
+        self._episode_pos = int(state["episode_pos"])
+        self._new_episode = bool(state["new_episode"])
+        self.rng.bit_generator.state = state["rng"]
+
+
+__all__ = ["Batch", "FrameReplayBuffer", "NStepWriter", "ReplayBuffer"]
