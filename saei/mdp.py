@@ -95,11 +95,18 @@ def _check_gamma(gamma: object) -> float:
     return float(gamma)
 
 
-def _check_positive(value: object, name: str, kind: type = numbers.Real) -> None:
-    if isinstance(value, bool) or not isinstance(value, kind):
-        raise TypeError(f"{name} must be a {kind.__name__}, received {value!r}")
-    if not (np.isfinite(float(value)) and float(value) > 0):  # type: ignore[arg-type]
-        raise ValueError(f"{name} must be finite and > 0, received {value!r}")
+def _check_tol(tol: object) -> None:
+    if isinstance(tol, bool) or not isinstance(tol, numbers.Real):
+        raise TypeError(f"tol must be a real number, received {tol!r}")
+    if not (np.isfinite(float(tol)) and float(tol) > 0):
+        raise ValueError(f"tol must be finite and > 0, received {tol!r}")
+
+
+def _check_iterations(max_iterations: object) -> None:
+    if isinstance(max_iterations, bool) or not isinstance(max_iterations, numbers.Integral):
+        raise TypeError(f"max_iterations must be an integer, received {max_iterations!r}")
+    if max_iterations < 1:
+        raise ValueError(f"max_iterations must be >= 1, received {max_iterations!r}")
 
 
 def _check_state(state: object, n_states: int) -> int:
@@ -363,8 +370,8 @@ class TabularMDP:
             (array([1., 0.]), array([[0., 1.],
                    [1., 0.]]))
         """
-        _check_positive(tol, "tol")
-        _check_positive(max_iterations, "max_iterations", numbers.Integral)
+        _check_tol(tol)
+        _check_iterations(max_iterations)
         factor = 1.0 if self.gamma == 1.0 else self.gamma / (1.0 - self.gamma)
         values = np.zeros(self.n_states)
         for iteration in range(1, max_iterations + 1):
@@ -401,7 +408,7 @@ class TabularMDP:
             >>> mdp.policy_iteration().V
             array([1., 0.])
         """
-        _check_positive(max_iterations, "max_iterations", numbers.Integral)
+        _check_iterations(max_iterations)
         pi = _uniform(self.n_states, self.n_actions)
         for iteration in range(1, max_iterations + 1):
             values = self._chain_value(*self._policy_chain(pi))
@@ -711,8 +718,8 @@ class SurrogateMDP:
         n_states = self.mdp.n_states
         weights = _uniform(1, n_states)[0] if start is None else start
         weights = _simplex_rows(weights, (n_states,), "start")
-        _check_positive(tol, "tol")
-        _check_positive(max_iterations, "max_iterations", numbers.Integral)
+        _check_tol(tol)
+        _check_iterations(max_iterations)
         mu = _uniform(self.n_observations, self.mdp.n_actions)
         step = 1.0
         for iteration in range(max_iterations + 1):

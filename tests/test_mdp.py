@@ -205,9 +205,9 @@ def test_value_iteration_with_gamma_zero_takes_one_sweep() -> None:
     [
         ({"tol": 0.0}, ValueError, "tol must be finite and > 0, received 0.0"),
         ({"tol": np.inf}, ValueError, "tol must be finite and > 0, received inf"),
-        ({"tol": "1e-6"}, TypeError, "tol must be a Real, received '1e-6'"),
-        ({"max_iterations": 0}, ValueError, "max_iterations must be finite and > 0, received 0"),
-        ({"max_iterations": 2.5}, TypeError, "max_iterations must be a Integral, received 2.5"),
+        ({"tol": "1e-6"}, TypeError, "tol must be a real number, received '1e-6'"),
+        ({"max_iterations": 0}, ValueError, "max_iterations must be >= 1, received 0"),
+        ({"max_iterations": 2.5}, TypeError, "max_iterations must be an integer, received 2.5"),
     ],
 )
 def test_value_iteration_rejects_bad_settings(
@@ -225,7 +225,7 @@ def test_value_iteration_reports_non_convergence() -> None:
 def test_policy_iteration_reports_non_convergence_and_bad_settings() -> None:
     with pytest.raises(RuntimeError, match="policy iteration did not converge in 1 steps"):
         chain(0.9).policy_iteration(max_iterations=1)
-    with pytest.raises(ValueError, match="max_iterations must be finite and > 0, received -1"):
+    with pytest.raises(ValueError, match="max_iterations must be >= 1, received -1"):
         chain(0.9).policy_iteration(max_iterations=-1)
 
 
@@ -263,7 +263,7 @@ def test_optimize_checks_its_arguments() -> None:
         surrogate.optimize(start=[0.5, 0.0])
     with pytest.raises(ValueError, match="tol must be finite and > 0, received -1.0"):
         surrogate.optimize(tol=-1.0)
-    with pytest.raises(TypeError, match="max_iterations must be a Integral, received None"):
+    with pytest.raises(TypeError, match="max_iterations must be an integer, received None"):
         surrogate.optimize(max_iterations=None)  # type: ignore[arg-type]
 
 
