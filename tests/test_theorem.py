@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from hypothesis import given
@@ -115,3 +116,13 @@ def test_monte_carlo_returns_of_a_surrogate_policy_match_evaluate() -> None:
     bias = mdp.gamma**horizon * np.abs(mdp.R).max() / (1.0 - mdp.gamma)
     bound = 4.5 * returns.std(ddof=1) / np.sqrt(episodes) + bias
     assert abs(returns.mean() - exact) < bound
+
+
+@pytest.mark.parametrize("gamma", [1.0, 0.9])
+def test_frozen_lake_surrogate_optimum_matches_value_and_policy_iteration(gamma: float) -> None:
+    mdp = TabularMDP.from_env(gym.make("FrozenLake-v1", is_slippery=True), gamma=gamma)
+    by_vi, by_pi = mdp.value_iteration(tol=1e-12), mdp.policy_iteration()
+    solution = mdp.surrogate().optimize()
+    np.testing.assert_allclose(by_vi.V, by_pi.V, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(solution.V, by_pi.V, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(solution.V, by_vi.V, rtol=0, atol=1e-6)
