@@ -187,6 +187,11 @@ class Solution:
             solvers (greedy one-hot for value iteration), ``(O, A)`` for
             :meth:`SurrogateMDP.optimize` (one row per observation).
         iterations: sweeps, improvement steps or ascent steps taken.
+
+    Example:
+        >>> solution = TabularMDP([[[1.0]]], [[1.0]], gamma=0.5).value_iteration()
+        >>> solution.V.round(6), solution.policy
+        (array([2.]), array([[1.]]))
     """
 
     V: FloatArray
@@ -224,20 +229,15 @@ class TabularMDP:
         self, P: ArrayLike, R: ArrayLike, gamma: float, initial: ArrayLike | None = None
     ) -> None:
         transitions = _as_real_array(P, "P")
-        if transitions.ndim != 3 or transitions.shape[0] != transitions.shape[2]:
-            raise ValueError(
-                f"P must have shape (S, A, S) with S, A >= 1, received shape {transitions.shape}"
-            )
-        n_states, n_actions = transitions.shape[:2]
-        if n_states == 0 or n_actions == 0:
-            raise ValueError(
-                f"P must have shape (S, A, S) with S, A >= 1, received shape {transitions.shape}"
-            )
+        shape = transitions.shape
+        if transitions.ndim != 3 or shape[0] != shape[2] or 0 in shape:
+            raise ValueError(f"P must have shape (S, A, S) with S, A >= 1, received shape {shape}")
+        n_states, n_actions = shape[:2]
         _check_simplex_rows(transitions, "P")
         rewards = _as_real_array(R, "R")
         _check_shape(rewards, (n_states, n_actions), "R")
         _check_finite(rewards, "R")
-        start = _one_hot(np.zeros(1, dtype=np.int64), n_states)[0] if initial is None else initial
+        start = np.eye(n_states)[0] if initial is None else initial
         self.P: FloatArray = _read_only(transitions)
         self.R: FloatArray = _read_only(rewards)
         self.gamma: float = _check_gamma(gamma)
