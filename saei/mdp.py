@@ -32,8 +32,9 @@ PROBABILITY_ATOL = 1e-8
 # Relative margin a policy-iteration step must beat to count as an improvement;
 # it absorbs the rounding of the linear solve so ties do not cycle.
 _IMPROVEMENT_RTOL = 1e-10
-# Armijo constant of the projected-gradient line search in SurrogateMDP.optimize.
+# Armijo constant and largest step of the projected-gradient ascent in SurrogateMDP.optimize.
 _ARMIJO = 1e-4
+_MAX_STEP = 1e12
 
 
 def _index(idx: tuple[int, ...]) -> str:
@@ -777,7 +778,7 @@ class SurrogateMDP:
         ``objective``: no step can then be seen to improve it.
         """
         resolution = 8.0 * np.finfo(np.float64).eps * max(1.0, abs(objective))
-        step *= 2.0
+        step = min(2.0 * step, _MAX_STEP)
         while True:
             candidate = _project_rows_to_simplex(mu + step * gradient)
             ascent = float(np.sum(gradient * (candidate - mu)))
