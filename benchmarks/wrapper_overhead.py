@@ -1,0 +1,90 @@
+"""Per-step cost of the surrogate wrapper, as ratios measured in one process.
+
+Prints, for each env, the median over repeats of (wrapped step time) / (raw
+step time), the raw env being stepped with the same task actions the wrapper
+sampled; and the median time to validate, normalise and sample a
+(1024, 18) batch in the vector wrapper's sampler.
+
+    python benchmarks/wrapper_overhead.py [--repeats 15] [--steps 20000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import saei
+from saei.sampling import ActionSampler
+from saei.simplex import SimplexNormalization
+from saei.spaces import ActionLayout
+
+
+def _time_steps(env: gym.Env, actions: list, steps: int) -> float:
+    """Seconds per step over ``steps`` steps, resetting when an episode ends."""
+    env.reset(seed=0)
+    started = time.perf_counter()
+    for t in range(steps):
+        _, _, terminated, truncated, _ = env.step(actions[t % len(actions)])
+        if terminated or truncated:
+            env.reset()
+    return (time.perf_counter() - started) / steps
+
+
+def step_ratio(env_id: str, steps: int, repeats: int) -> tuple[float, float, float]:
+    """Median raw step time, wrapped step time and their ratio (interleaved repeats)."""
+    raw = gym.make(env_id)
+    wrapped = saei.SurrogateProbabilityEnv(gym.make(env_id))
+    n = wrapped.action_space.shape[0]
+    rng = np.random.default_rng(0)
+    probs = [p.astype(np.float32) for p in rng.dirichlet(np.ones(n), size=1024)]
+    tasks = [int(rng.choice(n, p=p / p.sum())) for p in probs]
+    raw_times, wrapped_times = [], []
+    for _ in range(repeats):
+        raw_times.append(_time_steps(raw, tasks, steps))
+        wrapped_times.append(_time_steps(wrapped, probs, steps))
+    ratios = [w / r for w, r in zip(wrapped_times, raw_times, strict=True)]
+    return statistics.median(raw_times), statistics.median(wrapped_times), statistics.median(ratios)
+
+
+def batch_sampling_time(batch: int, n: int, repeats: int) -> float:
+    """Median seconds for the vector sampler to validate, normalise and sample."""
+    sampler = ActionSampler(ActionLayout.from_space(gym.spaces.Discrete(n)), SimplexNormalization())
+    sampler.reseed(0)
+    actions = np.random.default_rng(1).random((batch, n), dtype=np.float32)
+    times = []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        for _ in range(100):
+            sampler.draw_batch(actions)
+        times.append((time.perf_counter() - started) / 100)
+    return statistics.median(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=15)
+    parser.add_argument("--steps", type=int, default=20000)
+    args = parser.parse_args()
+    envs = ["CartPole-v1"]
+    try:
+        import ale_py
+
+        gym.register_envs(ale_py)
+        envs.append("ALE/Amidar-v5")
+    except ImportError:
+        print("ale-py not installed: skipping ALE/Amidar-v5")
+    print(f"{'env':16} {'raw us/step':>12} {'wrapped us/step':>16} {'ratio':>7}")
+    for env_id in envs:
+        steps = args.steps if env_id == "CartPole-v1" else max(args.steps // 10, 200)
+        raw, wrapped, ratio = step_ratio(env_id, steps, args.repeats)
+        print(f"{env_id:16} {raw * 1e6:12.2f} {wrapped * 1e6:16.2f} {ratio:7.3f}")
+    seconds = batch_sampling_time(1024, 18, args.repeats)
+    print(f"vector sampler, (1024, 18) batch: {seconds * 1e6:.1f} us (median of {args.repeats})")
+
+
+if __name__ == "__main__":
+    main()

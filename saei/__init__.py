@@ -1,0 +1,25 @@
+"""saei: the surrogate agent-environment interface for Gymnasium.
+
+Continuous-control learners act in discrete-action envs by emitting a
+probability vector; the env samples the discrete action. See the README.
+"""
+
+from saei.policy import TaskPolicy
+from saei.registration import make, make_vec, register_envs, register_surrogate, surrogate_id
+from saei.vector import SurrogateLogitVectorEnv, SurrogateProbabilityVectorEnv
+from saei.wrappers import SurrogateLogitEnv, SurrogateProbabilityEnv
+
+__all__ = [
+    "SurrogateLogitEnv",
+    "SurrogateLogitVectorEnv",
+    "SurrogateProbabilityEnv",
+    "SurrogateProbabilityVectorEnv",
+    "TaskPolicy",
+    "make",
+    "make_vec",
+    "register_surrogate",
+    "surrogate_id",
+]
+__version__ = "0.1.0"
+
+register_envs()

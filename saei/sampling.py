@@ -1,0 +1,297 @@
+"""The hidden sampling step phi: from probability vectors to discrete actions.
+
+:class:`ActionSampler` is the one object every surrogate wrapper (single and
+vector) and :class:`saei.TaskPolicy` use to turn an agent's continuous action
+into a task action. It owns its random generator, seeded by the caller, never
+the global NumPy state and never the task env's generator.
+
+Sampling is by inversion: with ``u ~ U[0, 1)`` the chosen index is the number
+of cumulative probabilities ``<= u``, so an action of zero probability is never
+chosen (if rounding leaves ``u`` above the total, the last action with mass is
+taken). :func:`index_from_uniform` (pure Python, for one vector on the hot path)
+and :func:`indices_from_uniform` (NumPy, batched) implement the same rule and
+agree bit for bit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, Final, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from saei.simplex import FloatArray, ProbabilityMap, mask_columns, validated
+from saei.spaces import ActionLayout
+
+__all__ = [
+    "SAMPLINGS",
+    "ActionSampler",
+    "Sampling",
+    "UniformStream",
+    "index_columns",
+    "index_from_uniform",
+    "indices_from_uniform",
+    "sampling_generator",
+]
+
+Sampling = Literal["sample", "greedy"]
+SAMPLINGS: Final = ("sample", "greedy")
+#: Salt mixed into every seed, so the wrapper's stream differs from the stream
+#: of an inner env seeded with the same integer.
+_SEED_SALT: Final = 0x5AE1
+Seed = int | Sequence[int] | None
+
+
+def sampling_generator(seed: Seed = None) -> np.random.Generator:
+    """A PCG64 generator for sampling, independent of envs seeded with ``seed``.
+
+    Args:
+        seed: an int, a sequence of ints (vector envs), or ``None`` for fresh
+            OS entropy.
+
+    Returns:
+        A new generator; the same ``seed`` always gives the same stream.
+
+    Example:
+        >>> float(sampling_generator(0).random()) == float(sampling_generator(0).random())
+        True
+    """
+    entropy = None if seed is None else (seed if isinstance(seed, int) else list(seed))
+    sequence = np.random.SeedSequence(entropy, spawn_key=(_SEED_SALT,))
+    return np.random.Generator(np.random.PCG64(sequence))
+
+
+class UniformStream:
+    """Uniform draws in ``[0, 1)`` from a seeded generator, fetched in blocks.
+
+    One call to ``Generator.random`` costs far more than reading a float from a
+    list, so draws are made ``block`` at a time; the stream is a deterministic
+    function of the seed either way.
+
+    Args:
+        seed: passed to :func:`sampling_generator`.
+        block: how many uniforms to draw at once.
+
+    Example:
+        >>> a, b = UniformStream(seed=3), UniformStream(seed=3)
+        >>> [a.next() for _ in range(5)] == [b.next() for _ in range(5)]
+        True
+    """
+
+    def __init__(self, seed: Seed = None, block: int = 256) -> None:
+        self._block = block
+        self.reseed(seed)
+
+    def reseed(self, seed: Seed) -> None:
+        """Restarts the stream from ``seed`` (``None``: fresh entropy)."""
+        self.generator = sampling_generator(seed)
+        self._buffer: list[float] = []
+
+    def next(self) -> float:
+        """The next uniform of the stream."""
+        if not self._buffer:
+            self._buffer = self.generator.random(self._block).tolist()
+        return self._buffer.pop()
+
+    def take(self, count: int) -> list[float]:
+        """The next ``count`` uniforms of the stream."""
+        return [self.next() for _ in range(count)]
+
+
+def index_from_uniform(probs: Sequence[float], u: float) -> int:
+    """Inversion sampling of one probability vector (pure Python).
+
+    Args:
+        probs: a probability vector.
+        u: a uniform draw in ``[0, 1)``.
+
+    Returns:
+        The first index whose cumulative probability exceeds ``u``.
+
+    Example:
+        >>> index_from_uniform([0.5, 0.0, 0.5], 0.5)
+        2
+    """
+    cumulative = 0.0
+    for index, p in enumerate(probs):
+        cumulative += p
+        if u < cumulative:
+            return index
+    return max(i for i, p in enumerate(probs) if p > 0.0)
+
+
+def index_columns(probs: FloatArray, u: FloatArray) -> NDArray[np.int64]:
+    """:func:`indices_from_uniform` for probabilities laid out ``(n, *batch)``.
+
+    The cumulative sum runs as a loop over the (few) actions, each step a
+    vectorised add over the batch: several times faster than ``np.cumsum``
+    along a short axis, and the same additions in the same order.
+    """
+    n = probs.shape[0]
+    cumulative = probs.reshape(n, -1).copy()
+    for i in range(1, n):
+        np.add(cumulative[i - 1], cumulative[i], out=cumulative[i])
+    indices = (cumulative <= np.reshape(u, -1)).sum(axis=0)
+    overshoot = indices >= n
+    if overshoot.any():
+        last_with_mass = n - 1 - np.argmax(probs.reshape(n, -1)[::-1] > 0.0, axis=0)
+        indices = np.where(overshoot, last_with_mass, indices)
+    result: NDArray[np.int64] = indices.reshape(probs.shape[1:]).astype(np.int64)
+    return result
+
+
+def indices_from_uniform(probs: FloatArray, u: FloatArray) -> NDArray[np.int64]:
+    """Inversion sampling of each row of ``probs`` (NumPy, batched).
+
+    Args:
+        probs: probability vectors, shape ``(..., n)``.
+        u: uniform draws in ``[0, 1)``, shape ``probs.shape[:-1]``.
+
+    Returns:
+        Chosen indices, shape ``probs.shape[:-1]``; the same as
+        :func:`index_from_uniform` row by row.
+
+    Example:
+        >>> indices_from_uniform(np.array([[0.5, 0.0, 0.5], [1.0, 0.0, 0.0]]), np.array([0.5, 0.9]))
+        array([2, 0])
+    """
+    return index_columns(np.moveaxis(probs, -1, 0), u)
+
+
+class ActionSampler:
+    """phi: a surrogate action in, a task action and the probabilities out.
+
+    Validates the action (:func:`saei.simplex.validated`), maps each block to
+    the simplex with ``probability_map``, removes masked mass, then samples
+    (or, with ``sampling="greedy"``, takes the first most likely action) block
+    by block.
+
+    Args:
+        layout: the task's action blocks.
+        probability_map: a :class:`saei.simplex.ProbabilityMap`.
+        sampling: ``"sample"`` or ``"greedy"``.
+        seed: the generator's first seed (see :meth:`reseed`).
+
+    Example:
+        >>> from gymnasium.spaces import Discrete
+        >>> from saei.simplex import SimplexNormalization
+        >>> layout = ActionLayout.from_space(Discrete(3))
+        >>> sampler = ActionSampler(layout, SimplexNormalization(), "greedy")
+        >>> sampler.draw(np.array([1.0, 3.0, 0.0]))
+        (1, array([0.25, 0.75, 0.  ]))
+        >>> sampler.draw_batch(np.array([[1.0, 3.0, 0.0], [0.0, 0.0, 2.0]]))[0]
+        array([1, 2])
+    """
+
+    def __init__(
+        self,
+        layout: ActionLayout,
+        probability_map: ProbabilityMap,
+        sampling: Sampling = "sample",
+        seed: Seed = None,
+    ) -> None:
+        if sampling not in SAMPLINGS:
+            raise ValueError(f"sampling must be one of {SAMPLINGS}, received {sampling!r}")
+        self.layout = layout
+        self.probability_map = probability_map
+        self.sampling: Sampling = sampling
+        self.uniforms = UniformStream(seed)
+        self._n = layout.size
+        self._blocks = tuple(zip(layout.offsets[:-1], layout.offsets[1:], strict=True))
+        self._single = len(self._blocks) == 1
+        self._start = layout.starts[0]
+        self._fast = probability_map.fast
+        self._greedy = sampling == "greedy"
+
+    def reseed(self, seed: Seed) -> None:
+        """Restarts the sampling stream from ``seed``."""
+        self.uniforms.reseed(seed)
+
+    def draw(self, action: Any, mask: Any = None) -> tuple[Any, FloatArray]:
+        """Samples the task action for one surrogate action.
+
+        Args:
+            action: a finite vector of length ``layout.size``.
+            mask: optional allowed-action mask (see :meth:`as_flat_mask`).
+
+        Returns:
+            ``(task_action, probs)``: the action for the task env and the
+            float64 probability vector it was drawn from.
+        """
+        if mask is None and self._single:
+            probs = self._fast(action, self._n)
+            if probs is not None:
+                if self._greedy:
+                    return self._start + probs.index(max(probs)), np.array(probs)
+                index = index_from_uniform(probs, self.uniforms.next())
+                return self._start + index, np.array(probs)
+        x = validated(action, (self._n,)).astype(np.float64)
+        columns = self.columns(x, None if mask is None else self.as_flat_mask(mask, (self._n,)))
+        u = None if self._greedy else np.array(self.uniforms.take(len(self._blocks)))
+        return self.layout.to_task_action(self._choose(columns, u)), columns
+
+    def draw_batch(
+        self, actions: Any, masks: Any = None, batch: int | None = None
+    ) -> tuple[Any, FloatArray]:
+        """Samples task actions for a batch of surrogate actions.
+
+        Args:
+            actions: finite values of shape ``(batch, layout.size)``.
+            masks: optional masks of shape ``(batch, layout.size)``.
+            batch: the batch size required (default: whatever ``actions`` has).
+
+        Returns:
+            ``(task_actions, probs)`` with leading dimension ``batch``.
+        """
+        if batch is None:
+            batch = int(np.shape(actions)[0]) if np.ndim(actions) >= 1 else -1
+        rows = validated(actions, (batch, self._n))
+        x = np.ascontiguousarray(rows.T, dtype=np.float64)
+        allowed = None if masks is None else self.as_flat_mask(masks, (batch, self._n)).T
+        columns = self.columns(x, allowed)
+        u = None if self._greedy else self.uniforms.generator.random((len(self._blocks), batch))
+        return self.layout.to_task_action(self._choose(columns, u)), columns.T
+
+    def columns(self, x: FloatArray, allowed: NDArray[np.bool_] | None = None) -> FloatArray:
+        """Probabilities of validated actions laid out ``(size, *batch)``.
+
+        Args:
+            x: finite float64 actions, action axis first.
+            allowed: optional boolean mask of the same shape.
+        """
+        if self._single:
+            probs = self.probability_map.columns(x)
+        else:
+            probs = np.concatenate(
+                [self.probability_map.columns(x[lo:hi]) for lo, hi in self._blocks]
+            )
+        if allowed is not None:
+            probs = np.concatenate(
+                [mask_columns(probs[lo:hi], allowed[lo:hi]) for lo, hi in self._blocks]
+            )
+        return probs
+
+    def as_flat_mask(self, mask: Any, shape: tuple[int, ...]) -> NDArray[np.bool_]:
+        """A mask as a boolean array of ``shape`` (rows of one entry per action).
+
+        Accepts Gymnasium's forms: one array over all actions, or (for
+        ``MultiDiscrete``) a tuple with one array per component.
+        """
+        if isinstance(mask, tuple | list) and len(mask) == len(self._blocks) > 1:
+            mask = np.concatenate([np.asarray(m) for m in mask], axis=-1)
+        flat: NDArray[np.bool_] = np.asarray(mask) != 0
+        if flat.shape != shape:
+            raise ValueError(
+                f"action mask must have shape {shape} (one entry per action), "
+                f"received shape {flat.shape}: {mask!r}"
+            )
+        return flat
+
+    def _choose(self, probs: FloatArray, u: FloatArray | None) -> NDArray[np.int64]:
+        """Per-block indices, shape ``(*batch, blocks)``, from ``(size, *batch)`` probs."""
+        if u is None:
+            picks = [np.argmax(probs[lo:hi], axis=0) for lo, hi in self._blocks]
+        else:
+            picks = [index_columns(probs[lo:hi], u[b]) for b, (lo, hi) in enumerate(self._blocks)]
+        return np.stack(picks, axis=-1).astype(np.int64)

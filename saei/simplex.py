@@ -1,0 +1,378 @@
+"""From an agent's continuous action to a probability vector.
+
+Every surrogate wrapper turns what the agent emits into a point of the
+probability simplex before it samples. This module holds those maps and the
+validation in front of them, batched over leading axes (a single action is a
+batch of none), in NumPy:
+
+* :func:`as_finite_array` rejects anything that is not a finite numeric array
+  of the expected shape (``ValueError`` naming the value received);
+* :func:`normalize` maps finite vectors onto the simplex (``"sum"``,
+  ``"project"``, ``"strict"``), :func:`softmax` maps logits;
+* :func:`mask_probabilities` removes the mass of illegal actions;
+* :class:`SimplexNormalization` and :class:`TemperedSoftmax` bundle a map with
+  a pure-Python fast path for the common single-env case, which the samplers in
+  :mod:`saei.sampling` use on the hot path.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Final, Literal, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "NORMALIZATIONS",
+    "STRICT_ATOL",
+    "Normalization",
+    "ProbabilityMap",
+    "SimplexNormalization",
+    "TemperedSoftmax",
+    "as_finite_array",
+    "validated",
+    "mask_columns",
+    "mask_probabilities",
+    "normalize",
+    "project_onto_simplex",
+    "softmax",
+]
+
+Normalization = Literal["sum", "project", "strict"]
+NORMALIZATIONS: Final = ("sum", "project", "strict")
+#: Tolerance of ``normalization="strict"``: float32 agents (Stable-Baselines3)
+#: emit vectors whose sum is off by a few ulps of float32.
+STRICT_ATOL: Final = 1e-5
+
+FloatArray = NDArray[np.float64]
+_INF: Final = math.inf
+
+
+def validated(action: Any, shape: tuple[int, ...]) -> NDArray[Any]:
+    """``action`` as a finite real array of ``shape`` (dtype kept), or ``ValueError``.
+
+    The check behind :func:`as_finite_array`, without the float64 copy, for
+    callers that convert while changing layout.
+    """
+    try:
+        array = np.asarray(action)
+    except (TypeError, ValueError) as error:
+        raise ValueError(
+            f"surrogate action must be a numeric array of shape {shape}, "
+            f"received {action!r} ({error})"
+        ) from None
+    if array.dtype.kind not in "biuf":
+        try:
+            if array.dtype.kind != "O":
+                raise TypeError(array.dtype)
+            array = array.astype(np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"surrogate action must be a real numeric array of shape {shape}, "
+                f"received {action!r} (dtype {array.dtype})"
+            ) from None
+    if array.shape != shape:
+        raise ValueError(
+            f"surrogate action must have shape {shape}, received {action!r} of shape {array.shape}"
+        )
+    if array.dtype.kind == "f" and not np.isfinite(array).all():
+        raise ValueError(f"surrogate action must be finite, received {action!r}")
+    return array
+
+
+def as_finite_array(action: Any, shape: tuple[int, ...]) -> FloatArray:
+    """Returns ``action`` as a float64 array of ``shape``, or raises ``ValueError``.
+
+    Accepts anything NumPy reads as a real numeric array (lists, tuples,
+    arrays of any real dtype). Ragged or non-numeric input, a wrong shape,
+    NaN and infinities are refused with the received value in the message.
+
+    Args:
+        action: the candidate action.
+        shape: the exact shape expected, e.g. ``(n,)`` or ``(num_envs, n)``.
+
+    Returns:
+        A float64 array (``action`` itself when no conversion is needed).
+
+    Example:
+        >>> as_finite_array([0.25, 0.75], (2,))
+        array([0.25, 0.75])
+        >>> as_finite_array([0.5, float("nan")], (2,))
+        Traceback (most recent call last):
+        ...
+        ValueError: surrogate action must be finite, received [0.5, nan]
+    """
+    return validated(action, shape).astype(np.float64, copy=False)
+
+
+# The kernels below work on "columns": the action axis first, shape (n, *batch).
+# Reductions over a short leading axis of a contiguous array are vectorised over
+# the batch, several times faster in NumPy than over a short trailing axis.
+
+
+def _sum_columns(x: FloatArray) -> FloatArray:
+    weights = np.maximum(x, 0.0)
+    with np.errstate(over="ignore"):
+        total = weights.sum(axis=0)
+    if not np.isfinite(total).all():
+        # The sum overflowed (entries near 1e308): rescale by the maximum first.
+        peak = weights.max(axis=0)
+        weights = weights / np.where(peak > 0.0, peak, 1.0)
+        total = weights.sum(axis=0)
+    empty = total <= 0.0
+    if empty.any():  # no positive entry: uniform
+        weights = np.where(empty, 1.0, weights)
+        total = np.where(empty, float(x.shape[0]), total)
+    result: FloatArray = np.divide(weights, total, out=weights)
+    return result
+
+
+def _project_columns(x: FloatArray) -> FloatArray:
+    # Shift-invariant, and entries more than 1 below the maximum get no mass:
+    # shifting and clipping first keeps any finite input free of overflow.
+    with np.errstate(over="ignore", invalid="ignore"):
+        z = np.maximum(x - x.max(axis=0), -1.0)
+    descending = -np.sort(-z, axis=0)
+    excess = np.cumsum(descending, axis=0) - 1.0
+    ranks = np.arange(1, x.shape[0] + 1, dtype=np.float64).reshape((-1,) + (1,) * (x.ndim - 1))
+    support = (descending - excess / ranks > 0.0).sum(axis=0, keepdims=True)
+    threshold = np.take_along_axis(excess, support - 1, axis=0)[0] / support[0]
+    result: FloatArray = np.maximum(z - threshold, 0.0)
+    return result
+
+
+def _strict_columns(x: FloatArray) -> FloatArray:
+    with np.errstate(over="ignore"):
+        sums = x.sum(axis=0)
+    if (x < -STRICT_ATOL).any() or not (np.abs(sums - 1.0) <= STRICT_ATOL).all():
+        raise ValueError(
+            "normalization='strict' expects a probability vector (entries >= 0 "
+            f"summing to 1 within {STRICT_ATOL}), received {np.moveaxis(x, 0, -1)} "
+            f"with sum {sums}"
+        )
+    weights = np.maximum(x, 0.0)
+    result: FloatArray = np.divide(weights, weights.sum(axis=0), out=weights)
+    return result
+
+
+def _softmax_columns(x: FloatArray, temperature: float) -> FloatArray:
+    with np.errstate(over="ignore"):
+        weights = np.exp((x - x.max(axis=0)) / temperature)
+    result: FloatArray = np.divide(weights, weights.sum(axis=0), out=weights)
+    return result
+
+
+def mask_columns(probs: FloatArray, allowed: NDArray[np.bool_]) -> FloatArray:
+    """:func:`mask_probabilities` for arrays laid out action-axis first, ``(n, *batch)``."""
+    weights = np.where(allowed, probs, 0.0)
+    total = weights.sum(axis=0)
+    no_mass = total <= 0.0
+    if no_mass.any():
+        count = allowed.sum(axis=0)
+        weights = np.where(no_mass, allowed.astype(np.float64), weights)
+        total = np.where(no_mass, count, total)
+        nothing_allowed = count == 0
+        weights = np.where(nothing_allowed, probs, weights)
+        total = np.where(nothing_allowed, 1.0, total)
+    result: FloatArray = weights / total
+    return result
+
+
+_NORMALIZERS: Final = {"sum": _sum_columns, "project": _project_columns, "strict": _strict_columns}
+
+
+def _by_rows(kernel: Any, x: FloatArray, *args: Any) -> FloatArray:
+    """Applies a column kernel to rows ``(..., n)``."""
+    result: FloatArray = np.moveaxis(kernel(np.moveaxis(x, -1, 0), *args), 0, -1)
+    return result
+
+
+def project_onto_simplex(x: FloatArray) -> FloatArray:
+    """Euclidean projection of each row of ``x`` onto the probability simplex.
+
+    The sort-based algorithm of Held, Wolfe and Crowder (see Condat, 2016).
+    Finite inputs of any magnitude are projected without overflow.
+
+    Args:
+        x: finite values, shape ``(..., n)``.
+
+    Returns:
+        The closest point of the simplex to each row, same shape.
+
+    Example:
+        >>> project_onto_simplex(np.array([0.5, 0.9, -2.0]))
+        array([0.3, 0.7, 0. ])
+    """
+    return _by_rows(_project_columns, x)
+
+
+def normalize(x: FloatArray, mode: Normalization = "sum") -> FloatArray:
+    """Maps finite vectors (rows of ``x``) onto the probability simplex.
+
+    Modes:
+
+    * ``"sum"``: negative entries are clipped to 0, then the vector is divided
+      by its sum; a vector with no positive entry becomes uniform. Entries near
+      the float64 maximum are rescaled first, so the sum never overflows.
+    * ``"project"``: the Euclidean projection onto the simplex.
+    * ``"strict"``: the input must already be a probability vector (entries
+      ``>= -STRICT_ATOL``, sum within ``STRICT_ATOL`` of 1), else ``ValueError``;
+      it is then clipped and renormalised to remove rounding.
+
+    Args:
+        x: finite values, shape ``(..., n)`` (validate with :func:`as_finite_array`).
+        mode: one of :data:`NORMALIZATIONS`.
+
+    Returns:
+        Probability vectors, same shape as ``x``.
+
+    Example:
+        >>> normalize(np.array([2.0, -1.0, 6.0]))
+        array([0.25, 0.  , 0.75])
+        >>> normalize(np.array([0.0, 0.0]))
+        array([0.5, 0.5])
+    """
+    if mode not in _NORMALIZERS:
+        raise ValueError(f"normalization must be one of {NORMALIZATIONS}, received {mode!r}")
+    return _by_rows(_NORMALIZERS[mode], x)
+
+
+def softmax(x: FloatArray, temperature: float = 1.0) -> FloatArray:
+    """Softmax of each row of ``x / temperature``, stable for any finite input.
+
+    Args:
+        x: finite logits, shape ``(..., n)``.
+        temperature: a positive float; lower is greedier.
+
+    Returns:
+        Probability vectors, same shape as ``x``.
+
+    Example:
+        >>> softmax(np.array([0.0, np.log(3.0)]))
+        array([0.25, 0.75])
+    """
+    return _by_rows(_softmax_columns, x, temperature)
+
+
+def mask_probabilities(probs: FloatArray, mask: Any) -> FloatArray:
+    """Removes the mass of masked actions and renormalises.
+
+    ``mask`` follows Gymnasium's ``info["action_mask"]`` convention: nonzero
+    (or ``True``) marks an allowed action. Where the allowed actions carry no
+    mass, the result is uniform over them; a row whose mask allows nothing is
+    left unchanged (there is no legal choice to prefer).
+
+    Args:
+        probs: probability vectors, shape ``(..., n)``.
+        mask: allowed actions, broadcastable to ``probs``.
+
+    Returns:
+        Probability vectors supported on the allowed actions.
+
+    Example:
+        >>> mask_probabilities(np.array([0.5, 0.25, 0.25]), np.array([0, 1, 1], dtype=np.int8))
+        array([0. , 0.5, 0.5])
+        >>> mask_probabilities(np.array([1.0, 0.0, 0.0]), np.array([0, 1, 1], dtype=np.int8))
+        array([0. , 0.5, 0.5])
+    """
+    allowed = np.broadcast_to(np.asarray(mask) != 0, probs.shape)
+    return _by_rows(mask_columns, probs, np.moveaxis(allowed, -1, 0))
+
+
+class ProbabilityMap(Protocol):
+    """How a wrapper turns an agent's action into probabilities.
+
+    ``columns`` maps validated actions laid out action-axis first, shape
+    ``(n, *batch)``; ``fast`` tries a pure-Python shortcut for one raw action
+    of length ``n`` and returns ``None`` whenever the full path (validation
+    included) must run.
+    """
+
+    def columns(self, x: FloatArray) -> FloatArray:
+        """Probabilities of validated, finite actions ``x`` of shape ``(n, *batch)``."""
+        ...
+
+    def fast(self, action: Any, n: int) -> list[float] | None:
+        """Probabilities of one common-case action, or ``None``."""
+        ...
+
+
+class SimplexNormalization:
+    """The :func:`normalize` map, with a fast path for ``"sum"``.
+
+    Args:
+        mode: one of :data:`NORMALIZATIONS`.
+
+    Example:
+        >>> SimplexNormalization("sum").fast(np.array([1.0, 3.0]), 2)
+        [0.25, 0.75]
+        >>> SimplexNormalization("median")
+        Traceback (most recent call last):
+        ...
+        ValueError: normalization must be one of ('sum', 'project', 'strict'), received 'median'
+    """
+
+    def __init__(self, mode: Normalization = "sum") -> None:
+        if mode not in NORMALIZATIONS:
+            raise ValueError(f"normalization must be one of {NORMALIZATIONS}, received {mode!r}")
+        self.mode: Normalization = mode
+
+    def columns(self, x: FloatArray) -> FloatArray:
+        """Normalises validated actions of shape ``(n, *batch)`` with this mode."""
+        return _NORMALIZERS[self.mode](x)
+
+    def fast(self, action: Any, n: int) -> list[float] | None:
+        """``"sum"`` of a non-negative float ndarray with a finite positive sum."""
+        if type(action) is not np.ndarray or self.mode != "sum":
+            return None
+        values = action.tolist()
+        if type(values) is not list or len(values) != n or type(values[0]) is not float:
+            return None
+        total = sum(values)
+        # A finite positive sum of non-negative entries rules out NaN and inf.
+        if not (0.0 < total < _INF) or min(values) < 0.0:
+            return None
+        return [value / total for value in values]
+
+
+class TemperedSoftmax:
+    """The :func:`softmax` map at a fixed temperature, with a fast path.
+
+    Args:
+        temperature: a positive finite float.
+
+    Example:
+        >>> TemperedSoftmax(1.0).fast(np.array([0.0, 0.0]), 2)
+        [0.5, 0.5]
+        >>> TemperedSoftmax(0.0)
+        Traceback (most recent call last):
+        ...
+        ValueError: temperature must be a positive finite float, received 0.0
+    """
+
+    def __init__(self, temperature: float = 1.0) -> None:
+        if not (isinstance(temperature, int | float) and 0.0 < temperature < _INF):
+            raise ValueError(
+                f"temperature must be a positive finite float, received {temperature!r}"
+            )
+        self.temperature = float(temperature)
+
+    def columns(self, x: FloatArray) -> FloatArray:
+        """Softmax of validated actions of shape ``(n, *batch)``."""
+        return _softmax_columns(x, self.temperature)
+
+    def fast(self, action: Any, n: int) -> list[float] | None:
+        """Softmax of a float ndarray of shape ``(n,)`` with a finite sum."""
+        if type(action) is not np.ndarray:
+            return None
+        values = action.tolist()
+        if type(values) is not list or len(values) != n or type(values[0]) is not float:
+            return None
+        if not (-_INF < sum(values) < _INF):
+            return None
+        peak = max(values)
+        scale = self.temperature
+        weights = [math.exp((value - peak) / scale) for value in values]
+        total = sum(weights)
+        return [weight / total for weight in weights]

@@ -1,0 +1,182 @@
+"""Surrogate wrappers for ``gymnasium.vector`` envs, with batched sampling.
+
+One wrapper around the whole vector env (``SyncVectorEnv``, ``AsyncVectorEnv``
+or a custom vector env such as ``make_vec(..., vectorization_mode=
+"vector_entry_point")``): all sub-envs' actions are validated, normalised and
+sampled in one NumPy pass, with one generator of the wrapper's own.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorActionWrapper, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numpy.typing import NDArray
+
+from saei.sampling import ActionSampler, Sampling
+from saei.simplex import Normalization, ProbabilityMap, SimplexNormalization, TemperedSoftmax
+from saei.spaces import ActionLayout, symmetric_bounds
+
+__all__ = ["SurrogateLogitVectorEnv", "SurrogateProbabilityVectorEnv"]
+
+
+class _SurrogateVectorEnv(VectorActionWrapper):
+    """Shared mechanics of the vector surrogate wrappers."""
+
+    def __init__(
+        self,
+        env: VectorEnv,
+        probability_map: ProbabilityMap,
+        sampling: Sampling,
+        respect_action_mask: bool,
+        low: float,
+        high: float,
+    ) -> None:
+        layout = ActionLayout.from_space(env.single_action_space)
+        if not isinstance(respect_action_mask, bool):
+            raise TypeError(f"respect_action_mask must be a bool, received {respect_action_mask!r}")
+        sampler = ActionSampler(layout, probability_map, sampling)
+        super().__init__(env)
+        self.layout = layout
+        self.sampler = sampler
+        self.respect_action_mask = respect_action_mask
+        self.single_action_space = layout.surrogate_space(low, high)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        mode = env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
+        self._next_step_autoreset = mode == AutoresetMode.NEXT_STEP
+        self._ended = np.zeros(self.num_envs, dtype=np.bool_)
+        self._masks: NDArray[np.bool_] | None = None
+
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[Any, dict[str, Any]]:
+        """Resets all sub-envs; ``seed`` (an int or one per env) reseeds the sampling."""
+        seeds = [s for s in seed if s is not None] if isinstance(seed, Sequence) else seed
+        if seeds is not None and seeds != []:
+            self.sampler.reseed(seeds)
+        obs, infos = self.env.reset(seed=seed, options=options)  # type: ignore[arg-type]
+        self._ended[:] = False
+        self._masks = self._read_masks(infos)
+        return obs, infos
+
+    def step(self, actions: Any) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
+        """Samples one task action per sub-env and steps them all.
+
+        Adds ``infos["task_action"]`` (shape ``(num_envs, ...)``) and
+        ``infos["action_probs"]`` (``(num_envs, n)``, float64) with their
+        ``_``-prefixed masks. Under ``NEXT_STEP`` autoreset a sub-env that is
+        being reset ignores its action, so its ``_task_action`` entry is False.
+
+        Raises:
+            ValueError: ``actions`` is not a finite array of shape
+                ``(num_envs, n)``; no sub-env is stepped.
+        """
+        task_actions, probs = self.sampler.draw_batch(actions, self._masks, self.num_envs)
+        obs, rewards, terminations, truncations, infos = self.env.step(task_actions)
+        acted = ~self._ended if self._next_step_autoreset else np.ones(self.num_envs, np.bool_)
+        infos["task_action"], infos["_task_action"] = task_actions, acted
+        infos["action_probs"], infos["_action_probs"] = probs, acted
+        self._ended = np.logical_or(terminations, truncations)
+        self._masks = self._read_masks(infos)
+        return obs, rewards, terminations, truncations, infos
+
+    def actions(self, actions: Any) -> Any:
+        """The task actions sampled for ``actions`` (draws from the sampling stream)."""
+        return self.sampler.draw_batch(actions, self._masks, self.num_envs)[0]
+
+    def _read_masks(self, infos: dict[str, Any]) -> NDArray[np.bool_] | None:
+        if not self.respect_action_mask or "action_mask" not in infos:
+            return None
+        masks = np.asarray(infos["action_mask"]).reshape(self.num_envs, -1) != 0
+        reported = np.asarray(infos.get("_action_mask", np.ones(self.num_envs, np.bool_)))
+        result: NDArray[np.bool_] = np.where(reported[:, None], masks, True)
+        return result
+
+
+class SurrogateProbabilityVectorEnv(_SurrogateVectorEnv):
+    """:class:`saei.SurrogateProbabilityEnv` for a whole vector env at once.
+
+    ``single_action_space`` is the per-env simplex box and ``action_space`` its
+    batch; options and their meaning are those of the single-env wrapper.
+
+    Args:
+        env: a vector env whose ``single_action_space`` is ``Discrete`` or
+            ``MultiDiscrete``.
+        normalization: ``"sum"``, ``"project"`` or ``"strict"``.
+        sampling: ``"sample"`` or ``"greedy"``.
+        respect_action_mask: honour ``infos["action_mask"]`` where reported.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> import numpy as np
+        >>> envs = SurrogateProbabilityVectorEnv(gym.make_vec("CartPole-v1", num_envs=3))
+        >>> envs.action_space
+        Box(0.0, 1.0, (3, 2), float32)
+        >>> _ = envs.reset(seed=0)
+        >>> infos = envs.step(np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 3.0]]))[-1]
+        >>> infos["task_action"][:2], infos["action_probs"][2]
+        (array([0, 1]), array([0.25, 0.75]))
+        >>> envs.close()
+    """
+
+    def __init__(
+        self,
+        env: VectorEnv,
+        *,
+        normalization: Normalization = "sum",
+        sampling: Sampling = "sample",
+        respect_action_mask: bool = True,
+    ) -> None:
+        super().__init__(
+            env, SimplexNormalization(normalization), sampling, respect_action_mask, 0.0, 1.0
+        )
+        self.normalization: Normalization = normalization
+
+
+class SurrogateLogitVectorEnv(_SurrogateVectorEnv):
+    """:class:`saei.SurrogateLogitEnv` for a whole vector env at once.
+
+    Args:
+        env: a vector env whose ``single_action_space`` is ``Discrete`` or
+            ``MultiDiscrete``.
+        temperature: a positive float dividing the logits.
+        bound: half-width of the per-env action box.
+        sampling: ``"sample"`` or ``"greedy"``.
+        respect_action_mask: honour ``infos["action_mask"]`` where reported.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> import numpy as np
+        >>> envs = gym.make_vec("CartPole-v1", num_envs=2)
+        >>> envs = SurrogateLogitVectorEnv(envs, sampling="greedy")
+        >>> _ = envs.reset(seed=0)
+        >>> envs.step(np.array([[2.0, 0.0], [0.0, 2.0]]))[-1]["task_action"]
+        array([0, 1])
+        >>> envs.close()
+    """
+
+    def __init__(
+        self,
+        env: VectorEnv,
+        *,
+        temperature: float = 1.0,
+        bound: float = 10.0,
+        sampling: Sampling = "sample",
+        respect_action_mask: bool = True,
+    ) -> None:
+        low, high = symmetric_bounds(bound)
+        super().__init__(
+            env,
+            TemperedSoftmax(temperature),
+            sampling,
+            respect_action_mask,
+            low,
+            high,
+        )
+        self.temperature = float(temperature)

@@ -1,0 +1,53 @@
+"""Small envs and statistics shared by the tests."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from scipy import stats
+
+TAXI_ID = "Taxi-v4" if "Taxi-v4" in gym.registry else "Taxi-v3"
+#: Significance of every chi-square test: at a fixed seed the test is
+#: deterministic; a correct sampler fails it with probability 1e-3 per seed.
+ALPHA = 1e-3
+
+
+class GridMultiDiscreteEnv(gym.Env[np.ndarray, np.ndarray]):
+    """A tiny env with a ``MultiDiscrete([3, 2])`` action space (start ``[-1, 0]``).
+
+    The observation records the last action; episodes last 20 steps; the
+    reward is random (from ``self.np_random``) so the env's own stream is
+    observable in trajectories.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}
+
+    def __init__(self) -> None:
+        self.action_space = gym.spaces.MultiDiscrete([3, 2], start=[-1, 0])
+        self.observation_space = gym.spaces.Box(-1.0, 2.0, (2,), np.float32)
+        self._t = 0
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        self._t = 0
+        return np.zeros(2, np.float32), {}
+
+    def step(self, action: np.ndarray):
+        assert self.action_space.contains(action), action
+        self._t += 1
+        reward = float(self.np_random.random())
+        return np.asarray(action, np.float32), reward, False, self._t >= 20, {}
+
+
+def chi_square_pvalue(counts: np.ndarray, probs: np.ndarray) -> float:
+    """p-value of observed ``counts`` against ``probs`` (zero-probability cells dropped).
+
+    Cells of probability zero must have no counts (checked by the callers).
+    """
+    keep = probs > 0
+    if keep.sum() == 1:  # a single possible outcome: all counts must fall on it
+        return 1.0 if counts[~keep].sum() == 0 else 0.0
+    expected = probs[keep] * counts.sum()
+    return float(stats.chisquare(counts[keep], expected).pvalue)

@@ -1,0 +1,48 @@
+"""House rules checked on the tree: light imports, lint, format, types."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_import_saei_loads_gymnasium_and_numpy_only():
+    heavy = (
+        "torch",
+        "agents",
+        "stable_baselines3",
+        "matplotlib",
+        "ray",
+        "ale_py",
+        "hypothesis",
+        "scipy",
+    )
+    code = f"import sys, saei; print([m for m in {heavy!r} if m in sys.modules])"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["ruff", "check", "."],
+        ["ruff", "format", "--check", "."],
+        ["mypy", "saei"],
+    ],
+    ids=["ruff-check", "ruff-format", "mypy"],
+)
+def test_static_checks_are_clean(command):
+    result = subprocess.run(
+        [sys.executable, "-m", *command], cwd=ROOT, capture_output=True, text=True
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_ci_runs_exactly_the_readme_test_command():
+    readme = (ROOT / "README.md").read_text()
+    blocks = [b.split("```", 1)[0].strip() for b in readme.split("```bash\n")[1:3]]
+    assert blocks[1].endswith("python -m pytest")
+    assert blocks[1] in (ROOT / ".ci" / "run").read_text().splitlines()
