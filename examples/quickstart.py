@@ -29,9 +29,8 @@ def main() -> None:
         obs, reward, terminated, truncated, info = env.step(surrogate_policy(obs))
         episode_return += float(reward)
         if t < 5:
-            print(
-                f"step {t}: sampled from {info['action_probs'].round(3)} -> task action {info['task_action']}"
-            )
+            probs = info["action_probs"].round(3)
+            print(f"step {t}: sampled from {probs} -> task action {info['task_action']}")
         if terminated or truncated:
             break
     print(f"episode return with the sampled policy: {episode_return:.0f} (random play: about 22)")

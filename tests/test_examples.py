@@ -25,3 +25,11 @@ def test_quickstart_shows_the_sampling_and_deploys_on_the_raw_env():
     assert "-> task action" in out
     greedy = int(out.rsplit(":", 1)[1])
     assert greedy > 200
+
+
+def test_the_readme_python_snippets_run():
+    readme = (ROOT / "README.md").read_text()
+    snippets = [block.split("```", 1)[0] for block in readme.split("```python\n")[1:]]
+    assert snippets
+    for snippet in snippets:
+        exec(compile(snippet, "README.md", "exec"), {})
