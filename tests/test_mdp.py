@@ -380,3 +380,10 @@ def test_from_env_rejects_envs_it_cannot_read() -> None:
     env.fickle_passenger = True  # type: ignore[attr-defined]
     with pytest.raises(ValueError, match="fickle_passenger=True changes destinations outside P"):
         TabularMDP.from_env(env)
+
+
+def test_from_env_rejects_a_bad_start_distribution() -> None:
+    env = TableEnv({0: {0: [(1.0, 0, 0.0, True)]}}, n_states=1)
+    env.initial_state_distrib = np.array([0.5])
+    with pytest.raises(ValueError, match="initial_state_distrib sums to 0.5, expected 1"):
+        TabularMDP.from_env(env)
