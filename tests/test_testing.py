@@ -53,6 +53,8 @@ def test_sparse_rows_are_mostly_zero() -> None:
         zero_fractions.append(float(np.mean(mdp.P == 0)))
 
     collect()
+    # measured: the mean is about 0.7 with a per-MDP spread of about 0.1, so over 60 MDPs
+    # 0.5 is more than ten standard errors below it
     assert np.mean(zero_fractions) > 0.5
 
 
