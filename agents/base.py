@@ -97,13 +97,17 @@ class Agent:
             "rng": self.rng.bit_generator.state,
         }
 
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore what :meth:`state_dict` saved (parameters copied in place)."""
+    def load_state_dict(self, state: dict[str, Any], optimizers: bool = True) -> None:
+        """Restore what :meth:`state_dict` saved (parameters copied in place).
+
+        ``optimizers=False`` loads the networks only (enough for evaluation).
+        """
         for k, m in self.modules.items():
             m.load_state_dict(state["modules"][k])
-        for k, o in self.optimizers.items():
-            o.load_state_dict(state["optimizers"][k])
-        self.rng.bit_generator.state = state["rng"]
+        if optimizers:
+            for k, o in self.optimizers.items():
+                o.load_state_dict(state["optimizers"][k])
+            self.rng.bit_generator.state = state["rng"]
 
 
 __all__ = ["Agent"]

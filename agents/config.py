@@ -54,6 +54,10 @@ class CommonConfig:
             returns are always the true ones.
         checkpoint_every: steps between checkpoints (0: only at the end / on a signal).
         torch_threads: ``torch.set_num_threads``; 1 is fastest for these small nets.
+        fast: update the classic-control MLPs with the hand-derived NumPy
+            gradients of :mod:`agents.fastmlp` (same maths as autograd, ~5x
+            faster); ``False`` uses autograd. Ignored where unsupported (conv,
+            dueling).
 
     Example:
         >>> CommonConfig().lr, CommonConfig().gamma, CommonConfig().eps_steps
@@ -81,6 +85,7 @@ class CommonConfig:
     clip_rewards: bool = False
     checkpoint_every: int = 10_000
     torch_threads: int = 1
+    fast: bool = True
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first setting that is out of range.

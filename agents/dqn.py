@@ -11,6 +11,7 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
+from agents import fastmlp
 from agents.base import Agent
 from agents.config import DQNConfig
 from agents.networks import MLPTorso, NumpyMLPHead, QNetwork, hard_update, make_torso
@@ -49,7 +50,16 @@ class DQN(Agent):
             lambda: QNetwork(make_torso(obs_space, cfg.hidden), self.n_actions, cfg.dueling),
         )
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
-        self.opt = self.make_optimizer(self.q)
+        self.fast = cfg.fast and fastmlp.supports(self.q)
+        self.opt: Any
+        if self.fast:
+            self.fp, self.fp_target = fastmlp.FlatParams(self.q), fastmlp.FlatParams(self.q_target)
+            self.net = fastmlp.TwoLayer(self.q.torso.fc, self.q.head, self.fp)
+            qt = self.q_target
+            self.net_target = fastmlp.TwoLayer(qt.torso.fc, qt.head, self.fp_target)
+            self.opt = fastmlp.NumpyAdam(self.fp.np, cfg.lr, grad_clip=cfg.grad_clip)
+        else:
+            self.opt = self.make_optimizer(self.q)
         self.modules = {"q": self.q, "q_target": self.q_target}
         self.optimizers = {"q": self.opt}
         self._fast = (
@@ -87,6 +97,8 @@ class DQN(Agent):
 
     def update(self, batch: Batch) -> tuple[float, float | None]:
         """One TD step: y = r + gamma**k (1 - terminated) max_a q'(s', a) (or Double-DQN)."""
+        if self.fast:
+            return self._fast_update(batch)
         with torch.no_grad():
             if self.cfg.double:
                 best = self.q(batch.next_obs).argmax(dim=1, keepdim=True)
@@ -102,8 +114,33 @@ class DQN(Agent):
         self.opt.step()
         return loss.item(), None
 
+    def _fast_update(self, batch: Batch) -> tuple[float, float | None]:
+        obs, nxt = batch.obs.numpy(), batch.next_obs.numpy()
+        action = batch.action.numpy()
+        rows = np.arange(action.shape[0])
+        _, q_next = self.net_target.forward(nxt)
+        if self.cfg.double:
+            _, q_online = self.net.forward(nxt)
+            v_next = q_next[rows, q_online.argmax(axis=1)]
+        else:
+            v_next = q_next.max(axis=1)
+        target = (
+            batch.reward.numpy()
+            + batch.discount.numpy() * (1.0 - batch.terminated.numpy()) * v_next
+        )
+        h, q = self.net.forward(obs)
+        loss, grad = fastmlp.loss_and_grad(q[rows, action], target, self._huber)
+        dout = np.zeros_like(q)
+        dout[rows, action] = grad
+        self.net.backward(obs, h, dout)
+        self.opt.step(self.fp.grad)
+        return loss, None
+
     def sync_target(self) -> None:
         """Hard (tau = 1) or soft target update."""
+        if self.fast and self.cfg.tau >= 1.0:
+            np.copyto(self.fp_target.np, self.fp.np)
+            return
         hard_update(self.q_target, self.q, self.cfg.tau)
 
     def task_policy(self, mode: str = "greedy", seed: int | None = None) -> Callable[[Any], int]:

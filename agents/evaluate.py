@@ -56,7 +56,10 @@ def evaluate(
     torch.set_num_threads(cfg.torch_threads)
     env = make_task_env(cfg.env_id)
     agent = make_agent(ckpt["algo"], cfg, env)
-    agent.load_state_dict(ckpt["agent"])
+    try:
+        agent.load_state_dict(ckpt["agent"], optimizers=False)
+    except (KeyError, RuntimeError, ValueError) as exc:
+        raise CheckpointError(f"checkpoint {run_dir} does not fit its own config: {exc}") from None
     seed = cfg.seed + 10_000 if seed is None else seed
     policy = agent.task_policy(mode, seed=seed)
     returns: list[float] = []

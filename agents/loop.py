@@ -294,10 +294,15 @@ class Trainer:
         else:
             ck = self.ckpt
             loop = dict(ck["loop"])
-            agent.load_state_dict(ck["agent"])
-            self.buffer.load_state_dict(ck["buffer"])
-            if ck["writer"] is not None:
-                self.writer.load_state_dict(ck["writer"])
+            try:
+                agent.load_state_dict(ck["agent"])
+                self.buffer.load_state_dict(ck["buffer"])
+                if ck["writer"] is not None:
+                    self.writer.load_state_dict(ck["writer"])
+            except (KeyError, RuntimeError, ValueError) as exc:
+                raise CheckpointError(
+                    f"checkpoint {self.ckpt_path} does not fit its own config: {exc!r}"
+                ) from None
             metrics_file = open(self.metrics_path, "r+", newline="")  # noqa: SIM115
             metrics_file.truncate(loop["metrics_bytes"])
             metrics_file.seek(loop["metrics_bytes"])

@@ -30,9 +30,18 @@ import torch
 from torch.nn import functional as F
 
 import saei
+from agents import fastmlp
 from agents.base import Agent
 from agents.config import PSADPGConfig
-from agents.networks import Actor, MLPTorso, NumpyMLPHead, hard_update, make_critic, make_torso
+from agents.networks import (
+    Actor,
+    ConcatCritic,
+    MLPTorso,
+    NumpyMLPHead,
+    hard_update,
+    make_critic,
+    make_torso,
+)
 from agents.replay import Batch
 
 
@@ -80,8 +89,14 @@ class PSADPG(Agent):
         )
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        self.actor_opt = self.make_optimizer(self.actor)
-        self.critic_opt = self.make_optimizer(self.critic)
+        self.fast = cfg.fast and fastmlp.supports(self.actor) and fastmlp.supports(self.critic)
+        self.actor_opt: Any
+        self.critic_opt: Any
+        if self.fast:
+            self._setup_fast(cfg)
+        else:
+            self.actor_opt = self.make_optimizer(self.actor)
+            self.critic_opt = self.make_optimizer(self.critic)
         self.modules = {
             "actor": self.actor,
             "critic": self.critic,
@@ -96,6 +111,67 @@ class PSADPG(Agent):
             else None
         )
         self._huber = cfg.loss == "huber"
+
+    def _setup_fast(self, cfg: PSADPGConfig) -> None:
+        fm = fastmlp
+        self.fp_actor, self.fp_actor_t = fm.FlatParams(self.actor), fm.FlatParams(self.actor_target)
+        self.fp_critic = fm.FlatParams(self.critic)
+        self.fp_critic_t = fm.FlatParams(self.critic_target)
+        a, at = self.actor, self.actor_target
+        self.np_actor = fm.TwoLayer(a.torso.fc, a.head, self.fp_actor)
+        self.np_actor_t = fm.TwoLayer(at.torso.fc, at.head, self.fp_actor_t)
+        c, ct = self.critic, self.critic_target
+        self.np_critic: Any
+        self.np_critic_t: Any
+        if isinstance(c, ConcatCritic):
+            assert isinstance(ct, ConcatCritic)
+            self.np_critic = fm.ConcatNet(c, self.fp_critic)
+            self.np_critic_t = fm.ConcatNet(ct, self.fp_critic_t)
+        else:
+            assert not isinstance(ct, ConcatCritic)
+            self.np_critic = fm.TwoLayer(c.q.torso.fc, c.q.head, self.fp_critic)
+            self.np_critic_t = fm.TwoLayer(ct.q.torso.fc, ct.q.head, self.fp_critic_t)
+        self.actor_opt = fm.NumpyAdam(self.fp_actor.np, cfg.lr, grad_clip=cfg.grad_clip)
+        self.critic_opt = fm.NumpyAdam(self.fp_critic.np, cfg.lr, grad_clip=cfg.grad_clip)
+
+    def _fast_update(self, batch: Batch) -> tuple[float, float | None]:
+        fm = fastmlp
+        obs, nxt, action = batch.obs.numpy(), batch.next_obs.numpy(), batch.action.numpy()
+        concat = isinstance(self.np_critic, fm.ConcatNet)
+        p_next = fm.softmax(self.np_actor_t.forward(nxt)[1])
+        if concat:
+            v_next = self.np_critic_t.forward(nxt, p_next)[1]
+        else:
+            v_next = (self.np_critic_t.forward(nxt)[1] * p_next).sum(axis=1)
+        target = (
+            batch.reward.numpy()
+            + batch.discount.numpy() * (1.0 - batch.terminated.numpy()) * v_next
+        )
+        if concat:
+            cache, q = self.np_critic.forward(obs, action)
+            loss, grad = fm.loss_and_grad(q, target, self._huber)
+            self.np_critic.backward_params(obs, cache, grad)
+        else:
+            h, qs = self.np_critic.forward(obs)
+            loss, grad = fm.loss_and_grad((qs * action).sum(axis=1), target, self._huber)
+            self.np_critic.backward(obs, h, grad[:, None] * action)
+        self.critic_opt.step(self.fp_critic.grad)
+
+        n = obs.shape[0]
+        ha, logits = self.np_actor.forward(obs)
+        p = fm.softmax(logits)
+        if concat:
+            cache, q_pi = self.np_critic.forward(obs, p)
+            dp = self.np_critic.grad_p(cache, np.full(n, -1.0 / n, dtype=np.float32))
+            actor_loss = -float(q_pi.mean())
+        else:
+            qs = self.np_critic.forward(obs)[1]
+            dp = qs * np.float32(-1.0 / n)
+            actor_loss = -float((qs * p).sum(axis=1).mean())
+        dlogits = p * (dp - (p * dp).sum(axis=1, keepdims=True))
+        self.np_actor.backward(obs, ha, dlogits)
+        self.actor_opt.step(self.fp_actor.grad)
+        return loss, actor_loss
 
     def wrap_env(self, task_env: gym.Env[Any, Any]) -> gym.Env[Any, Any]:
         """PSADPG acts through the surrogate interface."""
@@ -135,6 +211,8 @@ class PSADPG(Agent):
 
     def update(self, batch: Batch) -> tuple[float, float | None]:
         """Critic step on the TD target, then a deterministic policy-gradient actor step."""
+        if self.fast:
+            return self._fast_update(batch)
         with torch.no_grad():
             q_next = self.critic_target(batch.next_obs, self.actor_target(batch.next_obs))
             target = batch.reward + batch.discount * (1.0 - batch.terminated) * q_next
@@ -155,6 +233,10 @@ class PSADPG(Agent):
 
     def sync_target(self) -> None:
         """Hard (tau = 1, the paper's) or soft update of both target networks."""
+        if self.fast and self.cfg.tau >= 1.0:
+            np.copyto(self.fp_actor_t.np, self.fp_actor.np)
+            np.copyto(self.fp_critic_t.np, self.fp_critic.np)
+            return
         hard_update(self.actor_target, self.actor, self.cfg.tau)
         hard_update(self.critic_target, self.critic, self.cfg.tau)
 
