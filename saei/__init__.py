@@ -4,6 +4,7 @@ Continuous-control learners act in discrete-action envs by emitting a
 probability vector; the env samples the discrete action. See the README.
 """
 
+from saei import envs, mdp
 from saei.policy import TaskPolicy
 from saei.registration import make, make_vec, register_envs, register_surrogate, surrogate_id
 from saei.vector import SurrogateLogitVectorEnv, SurrogateProbabilityVectorEnv
@@ -15,8 +16,10 @@ __all__ = [
     "SurrogateProbabilityEnv",
     "SurrogateProbabilityVectorEnv",
     "TaskPolicy",
+    "envs",
     "make",
     "make_vec",
+    "mdp",
     "register_surrogate",
     "surrogate_id",
 ]

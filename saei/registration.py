@@ -184,6 +184,7 @@ def register_envs() -> None:
             id="saei/ShortCorridor-v0",
             entry_point="saei.envs.short_corridor:ShortCorridorEnv",
             max_episode_steps=1000,
+            kwargs={"max_episode_steps": None},  # the TimeLimit wrapper alone truncates
         )
     for task in DEFAULT_TASKS:
         if task in gym.registry:
