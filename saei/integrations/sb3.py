@@ -1,0 +1,380 @@
+"""Stable-Baselines3 on the surrogate interface: one-hot replay and deployment.
+
+SB3's DDPG, TD3 and SAC accept ``Box`` actions only; on a surrogate env
+(:class:`saei.SurrogateProbabilityEnv`, :class:`saei.SurrogateLogitEnv`) they
+control a ``Discrete`` or ``MultiDiscrete`` task unchanged. This module adds
+the two pieces a user needs around them:
+
+* :class:`OneHotReplayBuffer` (and :class:`OneHotDictReplayBuffer` for ``Dict``
+  observations), for ``replay_buffer_class=``: the buffer stores the one-hot
+  vector of the action the env actually sampled (``info["task_action"]``)
+  instead of the agent's probability vector, the storage choice of PSADPG.
+* :func:`deploy` and :func:`evaluate_on_task`: a trained model as a
+  :class:`saei.TaskPolicy` acting on the original discrete env.
+
+Needs the ``sb3`` extra (``pip install saei[sb3]``); ``import saei`` never
+imports this module.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from numpy.typing import NDArray
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
+
+from saei.policy import TaskPolicy
+from saei.sampling import SAMPLINGS, Sampling
+from saei.spaces import ActionLayout
+
+__all__ = [
+    "OneHotDictReplayBuffer",
+    "OneHotReplayBuffer",
+    "deploy",
+    "evaluate_on_task",
+    "scaled_one_hot",
+]
+
+
+def scaled_one_hot(task_actions: Sequence[Any], layout: ActionLayout) -> NDArray[np.float32]:
+    """The one-hot vectors of task actions, in SB3's scaled action space ``[-1, 1]``.
+
+    Row ``i`` is ``+1`` at the sampled action of each block of env ``i`` and
+    ``-1`` elsewhere: the corner of the surrogate action box that chooses that
+    action for sure. For a probability env (``Box(0, 1)``) this is exactly
+    ``policy.scale_action(one_hot)``; for a logit env (``Box(-b, b)``) it is the
+    scaled logit vector ``(b at the action, -b elsewhere)``.
+
+    Args:
+        task_actions: one task action per env, as the task env received it
+            (an int for ``Discrete``, an array for ``MultiDiscrete``; the
+            space's ``start`` is subtracted).
+        layout: the task action space's :class:`saei.spaces.ActionLayout`.
+
+    Raises:
+        ValueError: an action does not belong to the task action space.
+
+    Example:
+        >>> layout = ActionLayout.from_space(spaces.MultiDiscrete([2, 3], start=[0, -1]))
+        >>> scaled_one_hot([np.array([1, -1]), np.array([0, 1])], layout)
+        array([[-1.,  1.,  1., -1., -1.],
+               [ 1., -1., -1., -1.,  1.]], dtype=float32)
+    """
+    sizes = np.asarray(layout.sizes)
+    starts = np.asarray(layout.starts)
+    offsets = np.asarray(layout.offsets[:-1])
+    out = np.full((len(task_actions), layout.size), -1.0, np.float32)
+    for row, action in enumerate(task_actions):
+        values = np.asarray(action).reshape(-1)
+        if values.shape != sizes.shape or not np.issubdtype(values.dtype, np.integer):
+            raise ValueError(
+                f"task action {action!r} of env {row} is not an action of {layout.space}"
+            )
+        index = values.astype(np.int64) - starts
+        if np.any(index < 0) or np.any(index >= sizes):
+            raise ValueError(
+                f"task action {action!r} of env {row} is not an action of {layout.space}; "
+                "pass replay_buffer_kwargs={'task_action_space': <the task env's action "
+                "space>} if its start or shape differs"
+            )
+        out[row, offsets + index] = 1.0
+    return out
+
+
+def _layout_for(action_space: spaces.Space[Any], task_action_space: Any) -> ActionLayout:
+    if not (isinstance(action_space, spaces.Box) and len(action_space.shape) == 1):
+        raise TypeError(
+            "one-hot replay needs the 1-D Box action space of a surrogate env, "
+            f"received {action_space!r}"
+        )
+    if not (np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))):
+        raise ValueError(f"one-hot replay needs a bounded Box, received {action_space!r}")
+    size = int(action_space.shape[0])
+    space = spaces.Discrete(size) if task_action_space is None else task_action_space
+    layout = ActionLayout.from_space(space)
+    if layout.size != size:
+        raise ValueError(
+            f"task action space {space!r} has {layout.size} surrogate entries, but the "
+            f"agent's action space {action_space!r} has {size}"
+        )
+    return layout
+
+
+def _relabel(
+    layout: ActionLayout, n_envs: int, action: NDArray[Any], infos: list[dict[str, Any]]
+) -> NDArray[np.float32]:
+    if len(infos) != n_envs:
+        raise ValueError(f"expected one info dict per env ({n_envs}), received {len(infos)}")
+    missing = [i for i, info in enumerate(infos) if "task_action" not in info]
+    if missing:
+        keys = sorted(infos[missing[0]])
+        raise TypeError(
+            "OneHotReplayBuffer needs a surrogate env (saei.SurrogateProbabilityEnv or "
+            f"saei.SurrogateLogitEnv): the step info of env {missing[0]} has no "
+            f"'task_action' (its keys: {keys})"
+        )
+    one_hot = scaled_one_hot([info["task_action"] for info in infos], layout)
+    return one_hot.reshape(np.shape(action)).astype(action.dtype, copy=False)
+
+
+class OneHotReplayBuffer(ReplayBuffer):
+    """An SB3 ``ReplayBuffer`` that stores the one-hot of the sampled action.
+
+    Pass it as ``replay_buffer_class=`` to DDPG, TD3 or SAC trained on a
+    surrogate env. Instead of the agent's (scaled) probability vector, each
+    transition keeps the one-hot vector of ``info["task_action"]`` (the action
+    the env actually sampled and the task env received) in SB3's scaled action
+    space: ``+1`` at the sampled action, ``-1`` elsewhere, i.e.
+    ``policy.scale_action(one_hot)`` for a ``Box(0, 1)`` surrogate. This is
+    PSADPG's storage choice: the critic learns ``Q(s, a)`` of the discrete
+    action taken, while the actor still acts with probability vectors.
+
+    ``Discrete(n, start)`` and ``MultiDiscrete`` task spaces are both handled
+    (``MultiDiscrete``: one one-hot block per component, the space's ``start``
+    subtracted). Without ``task_action_space`` the task space is taken to be
+    ``Discrete(n)`` with ``n`` the length of the agent's action; pass the task
+    space through ``replay_buffer_kwargs`` for ``MultiDiscrete`` or a nonzero
+    ``start``. Every env of a vectorised env (``n_envs > 1``) is relabelled from
+    its own info dict.
+
+    Args:
+        buffer_size: as in SB3.
+        observation_space: as in SB3.
+        action_space: the surrogate env's ``Box`` action space.
+        device: as in SB3.
+        n_envs: as in SB3.
+        optimize_memory_usage: as in SB3.
+        handle_timeout_termination: as in SB3.
+        task_action_space: the task env's ``Discrete``/``MultiDiscrete`` space.
+
+    Raises:
+        TypeError: ``action_space`` is not a 1-D ``Box``; or, in :meth:`add`,
+            an info dict has no ``"task_action"`` (the env is not a surrogate env).
+        ValueError: the task space does not match ``action_space``; or a task
+            action is not in it.
+
+    Example:
+        >>> import saei
+        >>> env = saei.make("CartPole-v1")
+        >>> buffer = OneHotReplayBuffer(8, env.observation_space, env.action_space, device="cpu")
+        >>> obs, _ = env.reset(seed=0)
+        >>> next_obs, reward, terminated, _, info = env.step(np.array([0.3, 0.7], np.float32))
+        >>> agent_action = np.array([[-0.4, 0.4]], np.float32)  # scale_action([0.3, 0.7])
+        >>> buffer.add(obs[None], next_obs[None], agent_action, np.array([reward]),
+        ...            np.array([terminated]), [info])
+        >>> info["task_action"], buffer.actions[0]
+        (1, array([[-1.,  1.]], dtype=float32))
+        >>> from stable_baselines3 import TD3
+        >>> model = TD3("MlpPolicy", env, replay_buffer_class=OneHotReplayBuffer,
+        ...             learning_starts=50, policy_kwargs={"net_arch": [8]}, seed=0)
+        >>> _ = model.learn(100)
+        >>> stored = model.replay_buffer.actions[:100, 0]
+        >>> bool(np.all((stored == 1.0).sum(axis=1) == 1) and np.all(np.abs(stored) == 1.0))
+        True
+    """
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Space[Any],
+        action_space: spaces.Space[Any],
+        device: th.device | str = "auto",
+        n_envs: int = 1,
+        optimize_memory_usage: bool = False,
+        handle_timeout_termination: bool = True,
+        task_action_space: spaces.Discrete | spaces.MultiDiscrete | None = None,
+    ) -> None:
+        self.layout = _layout_for(action_space, task_action_space)
+        super().__init__(
+            buffer_size,
+            observation_space,
+            action_space,
+            device=device,
+            n_envs=n_envs,
+            optimize_memory_usage=optimize_memory_usage,
+            handle_timeout_termination=handle_timeout_termination,
+        )
+
+    def add(
+        self,
+        obs: NDArray[Any],
+        next_obs: NDArray[Any],
+        action: NDArray[Any],
+        reward: NDArray[Any],
+        done: NDArray[Any],
+        infos: list[dict[str, Any]],
+    ) -> None:
+        """Stores the transitions with ``action`` replaced by the scaled one-hots."""
+        action = _relabel(self.layout, self.n_envs, np.asarray(action), infos)
+        super().add(obs, next_obs, action, reward, done, infos)
+
+
+class OneHotDictReplayBuffer(DictReplayBuffer):
+    """:class:`OneHotReplayBuffer` for ``Dict`` observation spaces (SB3's ``DictReplayBuffer``).
+
+    Args:
+        buffer_size: as in SB3.
+        observation_space: a ``Dict`` space.
+        action_space: the surrogate env's ``Box`` action space.
+        device: as in SB3.
+        n_envs: as in SB3.
+        optimize_memory_usage: as in SB3.
+        handle_timeout_termination: as in SB3.
+        task_action_space: the task env's ``Discrete``/``MultiDiscrete`` space.
+
+    Example:
+        >>> obs_space = spaces.Dict({"x": spaces.Box(-1, 1, (3,))})
+        >>> buffer = OneHotDictReplayBuffer(4, obs_space, spaces.Box(0, 1, (3,)), device="cpu")
+        >>> obs = {"x": np.zeros((1, 3), np.float32)}
+        >>> buffer.add(obs, obs, np.zeros((1, 3)), np.zeros(1), np.zeros(1), [{"task_action": 2}])
+        >>> buffer.actions[0]
+        array([[-1., -1.,  1.]], dtype=float32)
+    """
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Dict,
+        action_space: spaces.Space[Any],
+        device: th.device | str = "auto",
+        n_envs: int = 1,
+        optimize_memory_usage: bool = False,
+        handle_timeout_termination: bool = True,
+        task_action_space: spaces.Discrete | spaces.MultiDiscrete | None = None,
+    ) -> None:
+        self.layout = _layout_for(action_space, task_action_space)
+        super().__init__(
+            buffer_size,
+            observation_space,
+            action_space,
+            device=device,
+            n_envs=n_envs,
+            optimize_memory_usage=optimize_memory_usage,
+            handle_timeout_termination=handle_timeout_termination,
+        )
+
+    def add(  # type: ignore[override]  # SB3's own DictReplayBuffer.add does the same
+        self,
+        obs: dict[str, NDArray[Any]],
+        next_obs: dict[str, NDArray[Any]],
+        action: NDArray[Any],
+        reward: NDArray[Any],
+        done: NDArray[Any],
+        infos: list[dict[str, Any]],
+    ) -> None:
+        """Stores the transitions with ``action`` replaced by the scaled one-hots."""
+        action = _relabel(self.layout, self.n_envs, np.asarray(action), infos)
+        super().add(obs, next_obs, action, reward, done, infos)
+
+
+def _training_env(model: BaseAlgorithm) -> gym.Env[Any, Any] | None:
+    """The first sub-env of ``model``'s own env, where SB3 keeps it in this process."""
+    venv = model.get_env()
+    if venv is None:
+        return None
+    envs = getattr(venv.unwrapped, "envs", None)  # DummyVecEnv
+    return envs[0] if envs else None
+
+
+def deploy(
+    model: BaseAlgorithm,
+    env: gym.Env[Any, Any] | None = None,
+    mode: Sampling = "greedy",
+    seed: int | None = None,
+) -> TaskPolicy:
+    """A trained SB3 model as a policy of the original discrete env.
+
+    The result is ``saei.TaskPolicy(model, mode, seed, env=env)``: it calls
+    ``model.predict(obs, deterministic=True)`` for the probability vector (or
+    logits) and takes the most likely task action (``mode="greedy"``) or
+    samples one (``mode="sample"``, the stochastic policy ``phi . mu``).
+    Observation normalisation of a ``VecNormalize`` env is not applied.
+
+    Args:
+        model: an SB3 model trained on a surrogate env.
+        env: the surrogate env the model was trained on (its normalisation or
+            softmax and its action blocks are used). Default: the model's own
+            env when it is a ``DummyVecEnv``; otherwise a ``Discrete(n)`` task
+            with ``"sum"`` normalisation (pass ``env`` for a loaded model trained
+            on logits or on a ``MultiDiscrete`` task).
+        mode: ``"greedy"`` or ``"sample"``.
+        seed: seeds the policy's sampling (``mode="sample"``).
+
+    Example:
+        >>> import saei
+        >>> from stable_baselines3 import TD3
+        >>> model = TD3("MlpPolicy", saei.make("CartPole-v1"), policy_kwargs={"net_arch": [8]})
+        >>> policy = deploy(model, mode="greedy")
+        >>> task_env = gym.make("CartPole-v1")
+        >>> obs, _ = task_env.reset(seed=0)
+        >>> policy(obs) in (0, 1)
+        True
+    """
+    if mode not in SAMPLINGS:
+        raise ValueError(f"mode must be one of {SAMPLINGS}, received {mode!r}")
+    if not isinstance(model.action_space, spaces.Box):
+        raise TypeError(
+            f"deploy needs a model trained on a surrogate env (a Box action space), "
+            f"received one with {model.action_space!r}"
+        )
+    return TaskPolicy(
+        model, mode=mode, seed=seed, env=env if env is not None else _training_env(model)
+    )
+
+
+def evaluate_on_task(
+    model: BaseAlgorithm | TaskPolicy,
+    task_env: gym.Env[Any, Any],
+    n_episodes: int = 10,
+    mode: Sampling = "greedy",
+    seed: int = 0,
+    env: gym.Env[Any, Any] | None = None,
+) -> list[float]:
+    """Episode returns of a trained model deployed on the raw task env.
+
+    Episode ``k`` starts from ``task_env.reset(seed=seed + k)``; the policy's
+    sampling is seeded with ``seed``, so the evaluation is reproducible. An
+    ``info["action_mask"]`` of the task env is passed to the policy.
+
+    Args:
+        model: an SB3 model trained on a surrogate env, or a :class:`saei.TaskPolicy`.
+        task_env: the original env (``Discrete`` or ``MultiDiscrete`` actions).
+        n_episodes: number of episodes (>= 1).
+        mode: ``"greedy"`` or ``"sample"`` (ignored for a ``TaskPolicy``).
+        seed: seed of the first episode and of the policy's sampling.
+        env: the surrogate env the model was trained on, see :func:`deploy`.
+
+    Returns:
+        The undiscounted return of each episode.
+
+    Example:
+        >>> import saei
+        >>> policy = saei.TaskPolicy(lambda obs: np.array([0.0, 1.0]), mode="greedy")
+        >>> evaluate_on_task(policy, gym.make("CartPole-v1"), n_episodes=2)
+        [8.0, 9.0]
+    """
+    if not (isinstance(n_episodes, int) and n_episodes >= 1):
+        raise ValueError(f"n_episodes must be a positive int, received {n_episodes!r}")
+    if isinstance(model, TaskPolicy):
+        policy = model
+        policy.reseed(seed)
+    else:
+        policy = deploy(model, env, mode, seed)
+    returns = []
+    for episode in range(n_episodes):
+        obs, info = task_env.reset(seed=seed + episode)
+        total, done = 0.0, False
+        while not done:
+            obs, reward, terminated, truncated, info = task_env.step(
+                policy(obs, info.get("action_mask"))
+            )
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+    return returns
