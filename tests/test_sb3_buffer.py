@@ -1,0 +1,226 @@
+"""saei.integrations.sb3: SB3's checker, the one-hot replay buffer, deployment."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from stable_baselines3 import DQN, SAC, TD3
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.env_checker import check_env
+from stable_baselines3.common.env_util import make_vec_env
+
+import saei
+from saei.integrations.sb3 import (
+    OneHotDictReplayBuffer,
+    OneHotReplayBuffer,
+    deploy,
+    evaluate_on_task,
+    scaled_one_hot,
+)
+from saei.spaces import ActionLayout
+from tests.helpers import TAXI_ID, GridMultiDiscreteEnv
+
+torch.set_num_threads(1)
+
+
+def tiny() -> dict:
+    """Fresh small-net policy kwargs (SB3 adds keys to the dict it is given)."""
+    return {"net_arch": [16]}
+
+
+class RecordInfos(BaseCallback):
+    """Keeps, per env step, the infos and the actions SB3 meant to store."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.task_actions: list[list[object]] = []
+        self.agent_actions: list[np.ndarray] = []
+
+    def _on_step(self) -> bool:
+        self.task_actions.append([info["task_action"] for info in self.locals["infos"]])
+        self.agent_actions.append(np.array(self.locals["buffer_actions"]))
+        return True
+
+
+def expected_one_hot(task_actions, sizes, starts):
+    """+1 at each block's sampled action, -1 elsewhere (written out, not via the library)."""
+    rows = []
+    for action in task_actions:
+        row = []
+        for value, n, s in zip(np.atleast_1d(action), sizes, starts, strict=True):
+            block = -np.ones(n, np.float32)
+            block[int(value) - s] = 1.0
+            row.append(block)
+        rows.append(np.concatenate(row))
+    return np.stack(rows)
+
+
+@pytest.mark.parametrize(
+    "make_env",
+    [
+        lambda: saei.make("CartPole-v1"),
+        lambda: saei.make("Acrobot-v1", normalization="project"),
+        lambda: saei.make("CartPole-v1", surrogate="logit", bound=5.0),
+        lambda: saei.make(TAXI_ID),
+        lambda: saei.SurrogateProbabilityEnv(GridMultiDiscreteEnv()),
+    ],
+    ids=["cartpole", "acrobot-project", "cartpole-logit", "taxi", "multidiscrete"],
+)
+def test_sb3_check_env_passes_on_surrogate_envs(make_env):
+    check_env(make_env(), warn=True)
+
+
+@pytest.mark.parametrize("n_envs", [1, 4])
+@pytest.mark.parametrize("algo", [TD3, SAC])
+def test_buffer_stores_exactly_the_scaled_one_hot_of_the_sampled_action(algo, n_envs):
+    env = make_vec_env(lambda: saei.make("CartPole-v1"), n_envs=n_envs, seed=0)
+    model = algo(
+        "MlpPolicy",
+        env,
+        replay_buffer_class=OneHotReplayBuffer,
+        learning_starts=40,
+        train_freq=1,
+        policy_kwargs=tiny(),
+        seed=0,
+        device="cpu",
+    )
+    record = RecordInfos()
+    model.learn(120 * n_envs, callback=record)
+    steps = len(record.task_actions)
+    stored = model.replay_buffer.actions[:steps]
+    assert stored.shape == (steps, n_envs, 2)
+    for t, actions in enumerate(record.task_actions):
+        np.testing.assert_array_equal(stored[t], expected_one_hot(actions, [2], [0]))
+    # the agent's own actions were probability vectors, not one-hots: relabelling happened
+    assert not np.all(np.abs(np.stack(record.agent_actions)) == 1.0)
+    # and the one-hot is policy.scale_action(one_hot) of the Box(0, 1) surrogate
+    one_hot = (stored + 1.0) / 2.0
+    np.testing.assert_allclose(model.policy.scale_action(one_hot), stored)
+
+
+def test_each_env_of_a_vector_env_is_relabelled_from_its_own_info():
+    buffer = OneHotReplayBuffer(
+        10, gym.spaces.Box(-1, 1, (1,)), gym.spaces.Box(0, 1, (3,)), device="cpu", n_envs=4
+    )
+    infos = [{"task_action": a} for a in (2, 0, 1, 2)]
+    zeros = np.zeros((4, 1), np.float32)
+    buffer.add(zeros, zeros, np.zeros((4, 3)), np.zeros(4), np.zeros(4), infos)
+    np.testing.assert_array_equal(
+        buffer.actions[0],
+        [[-1, -1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]],
+    )
+
+
+def test_multidiscrete_blocks_with_start_are_one_hot_per_component():
+    task = GridMultiDiscreteEnv()  # MultiDiscrete([3, 2], start=[-1, 0])
+    env = make_vec_env(lambda: saei.SurrogateProbabilityEnv(GridMultiDiscreteEnv()), n_envs=2)
+    model = SAC(
+        "MlpPolicy",
+        env,
+        replay_buffer_class=OneHotReplayBuffer,
+        replay_buffer_kwargs={"task_action_space": task.action_space},
+        learning_starts=30,
+        policy_kwargs=tiny(),
+        seed=1,
+        device="cpu",
+    )
+    record = RecordInfos()
+    model.learn(100, callback=record)
+    assert len(record.task_actions) == 50  # 100 steps, 2 envs
+    for t, actions in enumerate(record.task_actions):
+        expected = expected_one_hot(actions, [3, 2], [-1, 0])
+        np.testing.assert_array_equal(model.replay_buffer.actions[t], expected)
+
+
+def test_discrete_with_start_needs_the_task_space_and_then_works():
+    layout = ActionLayout.from_space(gym.spaces.Discrete(3, start=-1))
+    np.testing.assert_array_equal(scaled_one_hot([-1, 1], layout), [[1, -1, -1], [-1, -1, 1]])
+    buffer = OneHotReplayBuffer(4, gym.spaces.Box(-1, 1, (1,)), gym.spaces.Box(0, 1, (3,)))
+    zeros = np.zeros((1, 1), np.float32)
+    with pytest.raises(ValueError, match="task action -1 of env 0 is not an action of Discrete"):
+        buffer.add(zeros, zeros, np.zeros((1, 3)), np.zeros(1), np.zeros(1), [{"task_action": -1}])
+
+
+def test_a_non_surrogate_env_is_refused_with_a_clear_message():
+    model = TD3(
+        "MlpPolicy",
+        "Pendulum-v1",
+        replay_buffer_class=OneHotReplayBuffer,
+        learning_starts=10,
+        policy_kwargs=tiny(),
+        seed=0,
+        device="cpu",
+    )
+    with pytest.raises(TypeError, match=r"needs a surrogate env .* has no 'task_action'"):
+        model.learn(5)
+
+
+def test_a_discrete_action_learner_is_refused_at_construction():
+    with pytest.raises(TypeError, match="needs the 1-D Box action space of a surrogate env"):
+        DQN("MlpPolicy", "CartPole-v1", replay_buffer_class=OneHotReplayBuffer, device="cpu")
+
+
+def test_a_task_space_of_the_wrong_size_is_refused():
+    with pytest.raises(ValueError, match="has 5 surrogate entries, but the agent's action space"):
+        OneHotReplayBuffer(
+            4,
+            gym.spaces.Box(-1, 1, (1,)),
+            gym.spaces.Box(0, 1, (3,)),
+            task_action_space=gym.spaces.MultiDiscrete([3, 2]),
+        )
+
+
+def test_dict_observations_and_memory_optimised_variant():
+    buffer = OneHotDictReplayBuffer(
+        4,
+        gym.spaces.Dict({"x": gym.spaces.Box(-1, 1, (2,))}),
+        gym.spaces.Box(-10, 10, (2,)),
+        device="cpu",
+    )
+    obs = {"x": np.zeros((1, 2), np.float32)}
+    buffer.add(obs, obs, np.zeros((1, 2)), np.zeros(1), np.zeros(1), [{"task_action": 0}])
+    np.testing.assert_array_equal(buffer.actions[0], [[1, -1]])
+    with pytest.raises(TypeError, match="has no 'task_action'"):
+        buffer.add(obs, obs, np.zeros((1, 2)), np.zeros(1), np.zeros(1), [{}])
+    small = OneHotReplayBuffer(
+        4,
+        gym.spaces.Box(-1, 1, (1,)),
+        gym.spaces.Box(0, 1, (2,)),
+        optimize_memory_usage=True,
+        handle_timeout_termination=False,
+    )
+    zeros = np.zeros((1, 1), np.float32)
+    small.add(zeros, zeros, np.zeros((1, 2)), np.zeros(1), np.zeros(1), [{"task_action": 1}])
+    np.testing.assert_array_equal(small.actions[0], [[-1, 1]])
+
+
+def test_deploy_uses_the_training_envs_softmax_and_is_greedy_or_sampled():
+    env = saei.make("CartPole-v1", surrogate="logit", bound=5.0)
+    model = SAC("MlpPolicy", env, policy_kwargs=tiny(), seed=0, device="cpu")
+    obs, _ = gym.make("CartPole-v1").reset(seed=3)
+    logits = model.predict(obs, deterministic=True)[0]
+    greedy = deploy(model, mode="greedy")
+    probs = np.exp(logits - logits.max()) / np.exp(logits - logits.max()).sum()
+    np.testing.assert_allclose(greedy.probabilities(obs), probs, rtol=1e-6)
+    assert greedy(obs) == int(np.argmax(logits))
+    a = deploy(model, mode="sample", seed=7)
+    b = deploy(model, mode="sample", seed=7)
+    assert [a(obs) for _ in range(50)] == [b(obs) for _ in range(50)]
+    with pytest.raises(ValueError, match="mode must be one of"):
+        deploy(model, mode="argmax")
+    with pytest.raises(TypeError, match="a Box action space"):
+        deploy(DQN("MlpPolicy", "CartPole-v1", device="cpu"))
+
+
+def test_evaluate_on_task_is_reproducible_and_honours_action_masks():
+    env = saei.make(TAXI_ID)
+    model = SAC("MlpPolicy", env, policy_kwargs=tiny(), seed=0, device="cpu")
+    task = gym.make(TAXI_ID, max_episode_steps=30)
+    first = evaluate_on_task(model, task, n_episodes=3, mode="sample", seed=5)
+    assert first == evaluate_on_task(model, task, n_episodes=3, mode="sample", seed=5)
+    # the mask removes illegal pickups and drop-offs (-10 each): at worst -1 per step
+    assert min(first) >= -30
+    with pytest.raises(ValueError, match="n_episodes must be a positive int"):
+        evaluate_on_task(model, task, n_episodes=0)
