@@ -50,9 +50,9 @@ class Agent:
             torch.manual_seed(seed)
             return build()
 
-    def make_optimizer(self, module: torch.nn.Module) -> torch.optim.Optimizer:
-        """Adam with the configured learning rate; the fused kernel (a third faster here)."""
-        return torch.optim.Adam(module.parameters(), lr=self.cfg.lr, fused=True)
+    def make_optimizer(self, module: torch.nn.Module, lr: float = 0.0) -> torch.optim.Optimizer:
+        """Adam with learning rate ``lr`` (0: the configured ``lr``), fused kernel."""
+        return torch.optim.Adam(module.parameters(), lr=lr or self.cfg.lr, fused=True)
 
     def clip(self, module: torch.nn.Module) -> None:
         """Clip the gradient norm of ``module`` if ``grad_clip`` is set."""

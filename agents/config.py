@@ -137,6 +137,11 @@ class PSADPGConfig(CommonConfig):
         store: ``onehot`` stores the one-hot of the sampled task action (the
             paper's choice); ``probs`` stores the probability vector it was sampled
             from (ablation).
+        actor_lr: the actor's learning rate; 0 (default) means ``lr``, the
+            paper's single rate. Adam moves every actor weight by about ``lr`` per
+            step whatever the size of dQ/dp, so where the optimum is a stochastic
+            policy (the short corridor) a smaller actor rate is needed for p to
+            settle instead of swinging between the vertices.
 
     Example:
         >>> PSADPGConfig().critic, PSADPGConfig().store
@@ -145,6 +150,7 @@ class PSADPGConfig(CommonConfig):
 
     critic: str = "expected"
     store: str = "onehot"
+    actor_lr: float = 0.0
 
     def validate(self) -> None:
         """Check the common settings and the PSADPG ones.
@@ -160,6 +166,8 @@ class PSADPGConfig(CommonConfig):
             raise ValueError(f"critic must be one of {CRITICS}, got {self.critic!r}")
         if self.store not in STORES:
             raise ValueError(f"store must be one of {STORES}, got {self.store!r}")
+        if self.actor_lr < 0:
+            raise ValueError(f"actor_lr must be >= 0 (0: same as lr), got {self.actor_lr}")
 
 
 @dataclass

@@ -95,7 +95,7 @@ class PSADPG(Agent):
         if self.fast:
             self._setup_fast(cfg)
         else:
-            self.actor_opt = self.make_optimizer(self.actor)
+            self.actor_opt = self.make_optimizer(self.actor, cfg.actor_lr)
             self.critic_opt = self.make_optimizer(self.critic)
         self.modules = {
             "actor": self.actor,
@@ -131,7 +131,8 @@ class PSADPG(Agent):
             assert not isinstance(ct, ConcatCritic)
             self.np_critic = fm.TwoLayer(c.q.torso.fc, c.q.head, self.fp_critic)
             self.np_critic_t = fm.TwoLayer(ct.q.torso.fc, ct.q.head, self.fp_critic_t)
-        self.actor_opt = fm.NumpyAdam(self.fp_actor.np, cfg.lr, grad_clip=cfg.grad_clip)
+        actor_lr = cfg.actor_lr or cfg.lr
+        self.actor_opt = fm.NumpyAdam(self.fp_actor.np, actor_lr, grad_clip=cfg.grad_clip)
         self.critic_opt = fm.NumpyAdam(self.fp_critic.np, cfg.lr, grad_clip=cfg.grad_clip)
 
     def _fast_update(self, batch: Batch) -> tuple[float, float | None]:
