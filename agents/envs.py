@@ -61,6 +61,13 @@ class AtariPreprocessing(gym.Wrapper[np.ndarray, int, np.ndarray, int]):
 
     Expects an ALE env built with ``obs_type="grayscale"`` and ``frameskip=1``.
 
+    Example:
+        >>> import ale_py
+        >>> gym.register_envs(ale_py)
+        >>> env = AtariPreprocessing(gym.make("ALE/Amidar-v5", obs_type="grayscale", frameskip=1))
+        >>> env.reset(seed=0)[0].shape
+        (84, 84)
+
     Args:
         env: the ALE env.
         frame_skip: frames per agent step (rewards summed).

@@ -92,7 +92,12 @@ def evaluate(
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``saei-eval``; returns the exit status."""
+    """Entry point of ``saei-eval``; returns the exit status.
+
+    Example:
+        >>> main(["no/such/run"])  # prints one error line to stderr
+        2
+    """
     parser = argparse.ArgumentParser(prog="saei-eval", description="Evaluate a saei-train run.")
     parser.add_argument("dir", type=Path, help="run directory (with checkpoint.pt)")
     parser.add_argument("--episodes", type=int, default=100)

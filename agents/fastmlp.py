@@ -152,7 +152,16 @@ def supports(module: nn.Module) -> bool:
 
 
 class TwoLayer:
-    """``out = W2 tanh(W1 x + b1) + b2`` (Actor logits or QNetwork q) on flat views."""
+    """``out = W2 tanh(W1 x + b1) + b2`` (Actor logits or QNetwork q) on flat views.
+
+    Example:
+        >>> net = QNetwork(MLPTorso(4, 8), 2)
+        >>> fp = FlatParams(net)
+        >>> x = np.ones((3, 4), np.float32)
+        >>> h, q = TwoLayer(net.torso.fc, net.head, fp).forward(x)
+        >>> bool(np.allclose(q, net(torch.from_numpy(x)).detach().numpy(), atol=1e-6))
+        True
+    """
 
     def __init__(self, fc: nn.Linear, head: nn.Linear, fp: FlatParams) -> None:
         self.w1, self.b1 = fp.view(fc.weight), fp.view(fc.bias)
@@ -175,7 +184,16 @@ class TwoLayer:
 
 
 class ConcatNet:
-    """The concat critic: ``out(act(merge([tanh(fc s), p])))`` on flat views."""
+    """The concat critic: ``out(act(merge([tanh(fc s), p])))`` on flat views.
+
+    Example:
+        >>> critic = ConcatCritic(MLPTorso(4, 8), 2, hidden=8)
+        >>> s, p = np.ones((3, 4), np.float32), np.full((3, 2), 0.5, np.float32)
+        >>> _, q = ConcatNet(critic, FlatParams(critic)).forward(s, p)
+        >>> ref = critic(torch.from_numpy(s), torch.from_numpy(p)).detach().numpy()
+        >>> bool(np.allclose(q, ref, atol=1e-6))
+        True
+    """
 
     def __init__(self, critic: ConcatCritic, fp: FlatParams) -> None:
         fc, merge, out = critic.torso.fc, critic.merge, critic.out

@@ -90,7 +90,19 @@ def make_agent(algo: str, cfg: CommonConfig, env: Any) -> Agent:
 
 
 def make_replay(agent: Agent, cfg: CommonConfig) -> tuple[Any, Any]:
-    """The replay buffer for ``agent`` and the writer the loop adds to."""
+    """The replay buffer for ``agent`` and the writer the loop adds to.
+
+    Frame stacks get a :class:`FrameReplayBuffer`, anything else a
+    :class:`ReplayBuffer` behind an :class:`NStepWriter`.
+
+    Example:
+        >>> from agents.config import make_config
+        >>> from agents.envs import make_task_env
+        >>> cfg = make_config("dqn", n_step=3)
+        >>> buffer, writer = make_replay(make_agent("dqn", cfg, make_task_env("CartPole-v1")), cfg)
+        >>> type(buffer).__name__, writer.n
+        ('ReplayBuffer', 3)
+    """
     if agent.image:
         if cfg.n_step != 1:
             raise ValueError("n_step > 1 is not supported with the Atari frame buffer")
@@ -119,7 +131,12 @@ def make_replay(agent: Agent, cfg: CommonConfig) -> tuple[Any, Any]:
 
 
 def versions() -> dict[str, str]:
-    """Versions of the packages a result depends on."""
+    """Versions of the packages a result depends on.
+
+    Example:
+        >>> {"python", "torch", "numpy", "gymnasium"} <= set(versions())
+        True
+    """
     out = {"python": platform.python_version(), "torch": torch.__version__, "numpy": np.__version__}
     for name in ("gymnasium", "saei", "ale_py"):
         try:
@@ -135,6 +152,12 @@ def load_checkpoint(path: Path, algo: str | None = None) -> dict[str, Any]:
 
     Raises:
         CheckpointError: missing, unreadable, not ours, or from another algorithm.
+
+    Example:
+        >>> load_checkpoint(Path("no/such/dir/checkpoint.pt"))
+        Traceback (most recent call last):
+        ...
+        agents.loop.CheckpointError: no checkpoint at no/such/dir/checkpoint.pt
     """
     if not path.is_file():
         raise CheckpointError(f"no checkpoint at {path}")
@@ -156,7 +179,12 @@ def load_checkpoint(path: Path, algo: str | None = None) -> dict[str, Any]:
 
 
 def config_from_checkpoint(ckpt: dict[str, Any]) -> CommonConfig:
-    """The config a checkpoint was trained with."""
+    """The config a checkpoint was trained with.
+
+    Example:
+        >>> config_from_checkpoint({"algo": "dqn", "config": {"lr": 0.01}}).lr
+        0.01
+    """
     return CONFIGS[ckpt["algo"]](**ckpt["config"])
 
 

@@ -39,7 +39,12 @@ def read_curve(run_dir: str | Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def run_label(run_dir: str | Path) -> str:
-    """Label of a run: algorithm (and critic) from its summary or checkpoint config."""
+    """Label of a run: algorithm (and critic) from its ``summary.json``, else the folder name.
+
+    Example:
+        >>> run_label("runs/some_run")
+        'some_run'
+    """
     run_dir = Path(run_dir)
     summary = run_dir / "summary.json"
     if summary.is_file():
@@ -81,6 +86,13 @@ def plot_runs(
     """Draw the grouped learning curves of ``run_dirs`` into the PNG ``out``.
 
     Returns the number of runs in each group.
+
+    Example:
+        >>> import tempfile
+        >>> d = Path(tempfile.mkdtemp())
+        >>> _ = (d / "metrics.csv").write_text("step,mean_return_100\\n10,-5.0\\n20,-4.0\\n")
+        >>> list(plot_runs([d], d / "curves.png").values())
+        [1]
     """
     import matplotlib
 
@@ -116,7 +128,12 @@ def plot_runs(
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``saei-plot``; returns the exit status."""
+    """Entry point of ``saei-plot``; returns the exit status.
+
+    Example:
+        >>> main(["no/such/run"])  # prints one error line to stderr
+        2
+    """
     parser = argparse.ArgumentParser(
         prog="saei-plot", description="Plot saei-train learning curves."
     )

@@ -79,7 +79,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def resolve_config(algo: str, given: dict[str, Any]) -> Any:
-    """Paper defaults, then Atari defaults for Atari ids, then the flags given."""
+    """Paper defaults, then Atari defaults for Atari ids, then the flags given.
+
+    Example:
+        >>> resolve_config("psadpg", {"critic": "concat"}).critic
+        'concat'
+    """
     names = {f.name for f in dataclasses.fields(make_config(algo))}
     overrides = {k: v for k, v in given.items() if k in names}
     env_id = overrides.get("env_id", "Acrobot-v1")
@@ -88,7 +93,12 @@ def resolve_config(algo: str, given: dict[str, Any]) -> Any:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``saei-train``; returns the exit status."""
+    """Entry point of ``saei-train``; returns the exit status.
+
+    Example:
+        >>> main(["dqn", "--env", "NoSuchEnv-v0"])  # prints one error line to stderr
+        2
+    """
     args = vars(build_parser().parse_args(argv))
     algo = args.pop("algo")
     resume = bool(args.pop("resume", False))

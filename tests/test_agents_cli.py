@@ -222,3 +222,24 @@ def test_sigterm_saves_a_checkpoint_and_resume_finishes(tmp_path):
     assert "checkpoint saved" in err and "--resume" in err
     step = load_checkpoint(out / "checkpoint.pt")["loop"]["step"]
     assert 200 <= step < 200000
+
+
+def test_progress_bar_shows_steps_rate_mean_return_and_epsilon(tmp_path, capsys):
+    cfg = make_config("dqn", **{**FAST, "total_steps": 400, "checkpoint_every": 0})
+    Trainer("dqn", cfg, tmp_path / "run", progress=True).run()
+    err = capsys.readouterr().err
+    assert "400/400" in err and "step/s" in err
+    assert "mean100=" in err and "eps=" in err
+
+
+def test_console_entry_points_are_the_mains():
+    import tomllib
+
+    scripts = tomllib.loads(Path(__file__).parents[1].joinpath("pyproject.toml").read_text())
+    scripts = scripts["project"]["scripts"]
+    assert scripts == {
+        "saei-train": "agents.train:main",
+        "saei-eval": "agents.evaluate:main",
+        "saei-plot": "agents.plot:main",
+    }
+    assert callable(train_cli.main) and callable(evaluate_cli.main) and callable(plot_cli.main)
