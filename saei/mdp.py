@@ -22,6 +22,8 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from saei.simplex import project_onto_simplex
+
 __all__ = ["PROBABILITY_ATOL", "Solution", "SurrogateMDP", "TabularMDP", "observation_map"]
 
 FloatArray = NDArray[np.float64]
@@ -129,17 +131,6 @@ def _one_hot(indices: IntArray, n: int) -> FloatArray:
 
 def _uniform(rows: int, n: int) -> FloatArray:
     return np.full((rows, n), 1.0 / n)
-
-
-def _project_rows_to_simplex(x: FloatArray) -> FloatArray:
-    """Euclidean projection of every row of ``x`` onto the probability simplex."""
-    n = x.shape[-1]
-    u = -np.sort(-x, axis=-1)
-    cumulative = np.cumsum(u, axis=-1) - 1.0
-    support = (u - cumulative / np.arange(1, n + 1) > 0).sum(axis=-1)
-    theta = np.take_along_axis(cumulative, support[:, None] - 1, axis=-1) / support[:, None]
-    projected: FloatArray = np.maximum(x - theta, 0.0)
-    return projected
 
 
 def observation_map(observations: ArrayLike | None, n_states: int) -> IntArray:
@@ -780,7 +771,7 @@ class SurrogateMDP:
         resolution = 8.0 * np.finfo(np.float64).eps * max(1.0, abs(objective))
         step = min(2.0 * step, _MAX_STEP)
         while True:
-            candidate = _project_rows_to_simplex(mu + step * gradient)
+            candidate = project_onto_simplex(mu + step * gradient)
             ascent = float(np.sum(gradient * (candidate - mu)))
             if ascent <= resolution:
                 return None
