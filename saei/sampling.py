@@ -33,6 +33,7 @@ __all__ = [
     "index_from_uniform",
     "indices_from_uniform",
     "sampling_generator",
+    "surrogate_sampler",
 ]
 
 Sampling = Literal["sample", "greedy"]
@@ -157,6 +158,29 @@ def indices_from_uniform(probs: FloatArray, u: FloatArray) -> NDArray[np.int64]:
         array([2, 0])
     """
     return index_columns(np.moveaxis(probs, -1, 0), u)
+
+
+def surrogate_sampler(
+    space: Any, probability_map: ProbabilityMap, sampling: Sampling, respect_action_mask: bool
+) -> ActionSampler:
+    """The sampler of a surrogate wrapper around a task action ``space``.
+
+    Validates what every surrogate wrapper (single or vector) is given: the
+    space (``TypeError`` unless ``Discrete``/``MultiDiscrete``), ``sampling``
+    and ``respect_action_mask``.
+
+    Example:
+        >>> from gymnasium.spaces import Box
+        >>> from saei.simplex import SimplexNormalization
+        >>> surrogate_sampler(Box(0, 1), SimplexNormalization(), "sample", True)
+        Traceback (most recent call last):
+        ...
+        TypeError: surrogate wrappers need a Discrete or MultiDiscrete action space, received Box...
+    """
+    layout = ActionLayout.from_space(space)
+    if not isinstance(respect_action_mask, bool):
+        raise TypeError(f"respect_action_mask must be a bool, received {respect_action_mask!r}")
+    return ActionSampler(layout, probability_map, sampling)
 
 
 class ActionSampler:

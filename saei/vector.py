@@ -16,9 +16,9 @@ from gymnasium.vector import AutoresetMode, VectorActionWrapper, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from saei.sampling import ActionSampler, Sampling
+from saei.sampling import Sampling, surrogate_sampler
 from saei.simplex import Normalization, ProbabilityMap, SimplexNormalization, TemperedSoftmax
-from saei.spaces import ActionLayout, symmetric_bounds
+from saei.spaces import symmetric_bounds
 
 __all__ = ["SurrogateLogitVectorEnv", "SurrogateProbabilityVectorEnv"]
 
@@ -35,15 +35,13 @@ class _SurrogateVectorEnv(VectorActionWrapper):
         low: float,
         high: float,
     ) -> None:
-        layout = ActionLayout.from_space(env.single_action_space)
-        if not isinstance(respect_action_mask, bool):
-            raise TypeError(f"respect_action_mask must be a bool, received {respect_action_mask!r}")
-        sampler = ActionSampler(layout, probability_map, sampling)
+        sampler = surrogate_sampler(
+            env.single_action_space, probability_map, sampling, respect_action_mask
+        )
         super().__init__(env)
-        self.layout = layout
         self.sampler = sampler
         self.respect_action_mask = respect_action_mask
-        self.single_action_space = layout.surrogate_space(low, high)
+        self.single_action_space = sampler.layout.surrogate_space(low, high)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         mode = env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
         self._next_step_autoreset = mode == AutoresetMode.NEXT_STEP

@@ -14,9 +14,9 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 from gymnasium.core import ObsType
 
-from saei.sampling import ActionSampler, Sampling
+from saei.sampling import Sampling, surrogate_sampler
 from saei.simplex import Normalization, ProbabilityMap, SimplexNormalization, TemperedSoftmax
-from saei.spaces import ActionLayout, symmetric_bounds
+from saei.spaces import symmetric_bounds
 
 __all__ = ["SurrogateLogitEnv", "SurrogateProbabilityEnv"]
 
@@ -33,15 +33,13 @@ class _SurrogateEnv(gym.ActionWrapper[ObsType, Any, Any]):
         low: float,
         high: float,
     ) -> None:
-        layout = ActionLayout.from_space(env.action_space)
-        if not isinstance(respect_action_mask, bool):
-            raise TypeError(f"respect_action_mask must be a bool, received {respect_action_mask!r}")
-        sampler = ActionSampler(layout, probability_map, sampling)
+        sampler = surrogate_sampler(
+            env.action_space, probability_map, sampling, respect_action_mask
+        )
         gym.ActionWrapper.__init__(self, env)
-        self.layout = layout
         self.sampler = sampler
         self.respect_action_mask = respect_action_mask
-        self.action_space = layout.surrogate_space(low, high)
+        self.action_space = sampler.layout.surrogate_space(low, high)
         self._mask: Any = None
 
     def reset(
