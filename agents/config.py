@@ -130,10 +130,12 @@ class PSADPGConfig(CommonConfig):
     """PSADPG: DDPG on the surrogate interface with a softmax actor.
 
     Args:
-        critic: ``expected`` (Q(s, p) = p . q(s), the default), ``concat`` (the
-            paper's state-embedding merged with p, with a nonlinearity after the
-            merge) or ``concat-linear`` (the paper read literally: no nonlinearity
-            after the merge, so Q = f(s) + c . p; kept only to show its defect).
+        critic: ``concat`` (the default: the paper's state embedding merged with
+            p, with a tanh/ReLU after the merge; best of the two on Acrobot-v1 over
+            5 seeds, see ``docs/results.md``), ``expected`` (Q(s, p) = p . q(s),
+            the surrogate Q of the theorem) or ``concat-linear`` (the paper read
+            literally: no nonlinearity after the merge, so Q = f(s) + c . p; kept
+            only to show its defect).
         store: ``onehot`` stores the one-hot of the sampled task action (the
             paper's choice); ``probs`` stores the probability vector it was sampled
             from (ablation).
@@ -145,10 +147,10 @@ class PSADPGConfig(CommonConfig):
 
     Example:
         >>> PSADPGConfig().critic, PSADPGConfig().store
-        ('expected', 'onehot')
+        ('concat', 'onehot')
     """
 
-    critic: str = "expected"
+    critic: str = "concat"
     store: str = "onehot"
     actor_lr: float = 0.0
 

@@ -13,9 +13,10 @@ Corrections to the paper, also noted in ``docs/results.md``:
 - the target bootstraps through truncation and stops only at termination,
   ``y = r + gamma**k * (1 - terminated) * Q'(s', mu'(s'))``; Algorithm 1 has no
   done handling at all;
-- the default critic is ``expected``, Q(s, p) = p . q(s); the paper's literal
-  ``concat`` critic is linear in p with a state-independent slope (see
-  :mod:`agents.networks`), so ``concat`` here has a nonlinearity after the merge.
+- the paper's ``concat`` critic, read literally, is linear in p with a
+  state-independent slope (see :mod:`agents.networks`), so ``concat`` (the
+  default) has a nonlinearity after the merge; ``expected``, Q(s, p) = p . q(s),
+  is the alternative.
 """
 
 from __future__ import annotations

@@ -63,7 +63,7 @@ def test_summary_json_contents(reference):
     saved = json.loads(Path(ref, "summary.json").read_text())
     for key in ("final_mean_return_100", "env_steps_per_s", "wall_time_s", "config", "versions"):
         assert key in saved
-    assert saved["seed"] == 0 and saved["config"]["critic"] == "expected"
+    assert saved["seed"] == 0 and saved["config"]["critic"] == "concat"
     assert {"torch", "numpy", "gymnasium"} <= set(saved["versions"])
 
 
