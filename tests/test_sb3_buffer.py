@@ -14,6 +14,7 @@ from stable_baselines3.common.env_util import make_vec_env
 import saei
 from saei.integrations.sb3 import (
     OneHotDictReplayBuffer,
+    OneHotNStepReplayBuffer,
     OneHotReplayBuffer,
     deploy,
     evaluate_on_task,
@@ -98,6 +99,30 @@ def test_buffer_stores_exactly_the_scaled_one_hot_of_the_sampled_action(algo, n_
     # and the one-hot is policy.scale_action(one_hot) of the Box(0, 1) surrogate
     one_hot = (stored + 1.0) / 2.0
     np.testing.assert_allclose(model.policy.scale_action(one_hot), stored)
+
+
+def test_the_n_step_variant_stores_one_hots_and_trains_on_n_step_returns():
+    env = make_vec_env(lambda: saei.make("CartPole-v1"), n_envs=2, seed=0)
+    model = SAC(
+        "MlpPolicy",
+        env,
+        replay_buffer_class=OneHotNStepReplayBuffer,
+        replay_buffer_kwargs={"n_steps": 3, "gamma": 0.9},
+        learning_starts=40,
+        policy_kwargs=tiny(),
+        seed=0,
+        device="cpu",
+    )
+    record = RecordInfos()
+    model.learn(160, callback=record)
+    buffer = model.replay_buffer
+    assert (buffer.n_steps, buffer.gamma) == (3, 0.9)
+    for t, actions in enumerate(record.task_actions):
+        np.testing.assert_array_equal(buffer.actions[t], expected_one_hot(actions, [2], [0]))
+    batch = buffer.sample(16)
+    assert set(np.unique(batch.actions.numpy())) == {-1.0, 1.0}
+    # CartPole pays 1 per step: a 3-step return is 1 + 0.9 + 0.81 unless the episode ended
+    assert np.isclose(batch.rewards.numpy(), 2.71).any()
 
 
 def test_each_env_of_a_vector_env_is_relabelled_from_its_own_info():

@@ -5,8 +5,9 @@ SB3's DDPG, TD3 and SAC accept ``Box`` actions only; on a surrogate env
 control a ``Discrete`` or ``MultiDiscrete`` task unchanged. This module adds
 the two pieces a user needs around them:
 
-* :class:`OneHotReplayBuffer` (and :class:`OneHotDictReplayBuffer` for ``Dict``
-  observations), for ``replay_buffer_class=``: the buffer stores the one-hot
+* :class:`OneHotReplayBuffer` (and :class:`OneHotNStepReplayBuffer` for
+  n-step returns, :class:`OneHotDictReplayBuffer` for ``Dict`` observations),
+  for ``replay_buffer_class=``: the buffer stores the one-hot
   vector of the action the env actually sampled (``info["task_action"]``)
   instead of the agent's probability vector, the storage choice of PSADPG.
 * :func:`deploy` and :func:`evaluate_on_task`: a trained model as a
@@ -27,7 +28,7 @@ import torch as th
 from gymnasium import spaces
 from numpy.typing import NDArray
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
+from stable_baselines3.common.buffers import DictReplayBuffer, NStepReplayBuffer, ReplayBuffer
 
 from saei.policy import TaskPolicy
 from saei.sampling import SAMPLINGS, Sampling
@@ -35,6 +36,7 @@ from saei.spaces import ActionLayout
 
 __all__ = [
     "OneHotDictReplayBuffer",
+    "OneHotNStepReplayBuffer",
     "OneHotReplayBuffer",
     "deploy",
     "evaluate_on_task",
@@ -199,6 +201,77 @@ class OneHotReplayBuffer(ReplayBuffer):
             n_envs=n_envs,
             optimize_memory_usage=optimize_memory_usage,
             handle_timeout_termination=handle_timeout_termination,
+        )
+
+    def add(
+        self,
+        obs: NDArray[Any],
+        next_obs: NDArray[Any],
+        action: NDArray[Any],
+        reward: NDArray[Any],
+        done: NDArray[Any],
+        infos: list[dict[str, Any]],
+    ) -> None:
+        """Stores the transitions with ``action`` replaced by the scaled one-hots."""
+        action = _relabel(self.layout, self.n_envs, np.asarray(action), infos)
+        super().add(obs, next_obs, action, reward, done, infos)
+
+
+class OneHotNStepReplayBuffer(NStepReplayBuffer):
+    """:class:`OneHotReplayBuffer` with n-step returns (SB3's ``NStepReplayBuffer``).
+
+    SB3 sets up n-step returns (``n_steps=`` of DDPG/TD3/SAC) only for its own
+    buffer; with a custom ``replay_buffer_class`` pass them here instead:
+    ``replay_buffer_kwargs={"n_steps": 5, "gamma": 0.99}`` (use the model's
+    ``gamma``). Sparse or delayed rewards (Acrobot-v1) propagate much faster.
+
+    Args:
+        buffer_size: as in SB3.
+        observation_space: as in SB3.
+        action_space: the surrogate env's ``Box`` action space.
+        device: as in SB3.
+        n_envs: as in SB3.
+        optimize_memory_usage: as in SB3.
+        handle_timeout_termination: as in SB3.
+        n_steps: steps summed into each return.
+        gamma: discount of those steps (the model's ``gamma``).
+        task_action_space: the task env's ``Discrete``/``MultiDiscrete`` space.
+
+    Example:
+        >>> import saei
+        >>> from stable_baselines3 import SAC
+        >>> model = SAC("MlpPolicy", saei.make("Acrobot-v1"), policy_kwargs={"net_arch": [8]},
+        ...             replay_buffer_class=OneHotNStepReplayBuffer,
+        ...             replay_buffer_kwargs={"n_steps": 5, "gamma": 0.99}, learning_starts=20)
+        >>> _ = model.learn(40)
+        >>> model.replay_buffer.n_steps, sorted(set(model.replay_buffer.actions[:40].ravel()))
+        (5, [np.float32(-1.0), np.float32(1.0)])
+    """
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Space[Any],
+        action_space: spaces.Space[Any],
+        device: th.device | str = "auto",
+        n_envs: int = 1,
+        optimize_memory_usage: bool = False,
+        handle_timeout_termination: bool = True,
+        n_steps: int = 3,
+        gamma: float = 0.99,
+        task_action_space: spaces.Discrete | spaces.MultiDiscrete | None = None,
+    ) -> None:
+        self.layout = _layout_for(action_space, task_action_space)
+        super().__init__(
+            buffer_size,
+            observation_space,
+            action_space,
+            device=device,
+            n_envs=n_envs,
+            optimize_memory_usage=optimize_memory_usage,
+            handle_timeout_termination=handle_timeout_termination,
+            n_steps=n_steps,
+            gamma=gamma,
         )
 
     def add(
