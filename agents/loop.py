@@ -319,6 +319,7 @@ class Trainer:
             obs, _ = env.reset(seed=cfg.seed)
             metrics_file = open(self.metrics_path, "w", newline="")  # noqa: SIM115
             csv.writer(metrics_file).writerow(METRICS_FIELDS)
+            metrics_file.flush()
         else:
             ck = self.ckpt
             loop = dict(ck["loop"])
@@ -434,6 +435,7 @@ class Trainer:
                             _fmt(aloss_sum / aloss_n if aloss_n else None),
                         )
                     )
+                    metrics_file.flush()  # rows are visible as they come (fsync at checkpoints)
                     ep_return, ep_length = 0.0, 0
                     loss_sum = aloss_sum = 0.0
                     loss_n = aloss_n = 0
