@@ -10,7 +10,7 @@ the learned P(right) of the policy itself (PSADPG: the actor's p, without the
 exploration noise; DQN: its greedy action), its exact value J(p), and the
 exact value of the behaviour policy with the exploration noise.
 
-    python benchmarks/short_corridor.py --steps 50000 --seeds 0 1 2
+    python benchmarks/short_corridor.py --steps 50000 100000 --seeds 0 1 2 3 4
 """
 
 from __future__ import annotations
@@ -27,23 +27,28 @@ from agents.loop import Trainer, load_checkpoint
 from saei.envs.short_corridor import OPTIMAL_P_RIGHT, OPTIMAL_VALUE, short_corridor_value
 
 EPS = 0.1
-SLOW = 1e-5  # actor learning rate that lets p settle (see PSADPGConfig.actor_lr)
+SLOW = 5e-6  # actor learning rate that lets p settle (see PSADPGConfig.actor_lr)
+TUNED = {"buffer_size": 2000, "batch_size": 128, "actor_lr": SLOW}
 VARIANTS: dict[str, tuple[str, dict[str, object]]] = {
-    "PSADPG 1-step, replay 50000, actor lr 1e-5": ("psadpg", {"actor_lr": SLOW}),
-    "PSADPG Monte-Carlo, replay 50000, actor lr 1e-5": (
+    "PSADPG Monte-Carlo (n_step 1000), replay 2000, batch 128, actor lr 5e-6": (
         "psadpg",
-        {"n_step": 1000, "actor_lr": SLOW},
+        {"n_step": 1000, **TUNED},
     ),
-    "PSADPG Monte-Carlo, replay 1000, paper lr 5e-4": (
+    "PSADPG 1-step, replay 2000, batch 128, actor lr 5e-6": ("psadpg", {"n_step": 1, **TUNED}),
+    "PSADPG Monte-Carlo, replay 50000, batch 128, actor lr 5e-6": (
         "psadpg",
-        {"n_step": 1000, "buffer_size": 1000},
+        {**TUNED, "n_step": 1000, "buffer_size": 50_000},
     ),
-    "PSADPG Monte-Carlo, replay 1000, actor lr 1e-5": (
+    "PSADPG Monte-Carlo, replay 2000, batch 128, paper lr 5e-4": (
         "psadpg",
-        {"n_step": 1000, "buffer_size": 1000, "actor_lr": SLOW},
+        {**TUNED, "n_step": 1000, "actor_lr": 0.0},
     ),
+    "PSADPG 1-step, paper settings (replay 50000, batch 32, lr 5e-4)": ("psadpg", {}),
     "DQN 1-step": ("dqn", {}),
-    "DQN Monte-Carlo, replay 1000": ("dqn", {"n_step": 1000, "buffer_size": 1000}),
+    "DQN Monte-Carlo, replay 2000, batch 128": (
+        "dqn",
+        {"n_step": 1000, "buffer_size": 2000, "batch_size": 128},
+    ),
 }
 
 
@@ -62,48 +67,57 @@ def fmt(x: float) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=50_000)
+    parser.add_argument("--steps", type=int, nargs="+", default=[50_000])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--out", type=Path, default=Path("runs/short_corridor"))
-    parser.add_argument("--variants", nargs="*", default=list(VARIANTS))
+    parser.add_argument("--variants", nargs="*", type=int, default=list(range(len(VARIANTS))),
+                        help="indices into VARIANTS")  # fmt: skip
+    parser.add_argument("--critic", default="expected", help="PSADPG critic")
     args = parser.parse_args()
     rows = []
-    for name in args.variants:
-        algo, kw = VARIANTS[name]
-        ps, js, jbs = [], [], []
-        for seed in args.seeds:
-            out = args.out / f"{name.replace(' ', '_').replace(',', '')}_seed{seed}"
-            cfg = make_config(
-                algo,
-                env_id="saei/ShortCorridor-v0",
-                total_steps=args.steps,
-                seed=seed,
-                eps_start=EPS,
-                eps_end=EPS,
-                eps_steps=0,
-                checkpoint_every=0,
-                **kw,
-            )
-            t = time.time()
-            if (out / "checkpoint.pt").exists():
-                trainer = Trainer(algo, None, out, resume=True, progress=False)
-            else:
-                trainer = Trainer(algo, cfg, out, progress=False)
-            trainer.run()
-            assert load_checkpoint(out / "checkpoint.pt")["loop"]["step"] == args.steps
-            p = p_right(trainer)
-            behaviour = (1 - EPS) * p + EPS / 2
-            ps.append(p)
-            js.append(short_corridor_value(p))
-            jbs.append(short_corridor_value(behaviour))
-            print(
-                f"{name} seed {seed}: p(right) {p:.4f}, J(p) {fmt(js[-1])}, "
-                f"J(behaviour) {fmt(jbs[-1])} ({time.time() - t:.0f}s)",
-                flush=True,
-            )
-        rows.append((name, ps, js, jbs))
+    names = list(VARIANTS)
+    for steps in args.steps:
+        for index in args.variants:
+            name = names[index]
+            algo, kw = VARIANTS[name]
+            if algo == "psadpg":
+                kw = {"critic": args.critic, **kw}
+            ps, js, jbs = [], [], []
+            for seed in args.seeds:
+                tag = f"v{index}_{steps}_seed{seed}"
+                out = args.out / tag
+                cfg = make_config(
+                    algo,
+                    env_id="saei/ShortCorridor-v0",
+                    total_steps=steps,
+                    seed=seed,
+                    eps_start=EPS,
+                    eps_end=EPS,
+                    eps_steps=0,
+                    checkpoint_every=0,
+                    **kw,
+                )
+                t = time.time()
+                if (out / "checkpoint.pt").exists():
+                    trainer = Trainer(algo, None, out, resume=True, progress=False)
+                else:
+                    trainer = Trainer(algo, cfg, out, progress=False)
+                trainer.run()
+                assert load_checkpoint(out / "checkpoint.pt")["loop"]["step"] == steps
+                p = p_right(trainer)
+                behaviour = (1 - EPS) * p + EPS / 2
+                ps.append(p)
+                js.append(short_corridor_value(p))
+                jbs.append(short_corridor_value(behaviour))
+                print(
+                    f"{name}, {steps} steps, seed {seed}: p(right) {p:.4f}, J(p) {fmt(js[-1])}, "
+                    f"J(behaviour) {fmt(jbs[-1])} ({time.time() - t:.0f}s)",
+                    flush=True,
+                )
+            rows.append((f"{name}, {steps} steps", ps, js, jbs))
     print(
-        f"\nsaei/ShortCorridor-v0, {args.steps} steps, epsilon {EPS}, seeds {args.seeds}; "
+        f"\nsaei/ShortCorridor-v0, epsilon {EPS}, PSADPG critic {args.critic}, "
+        f"seeds {args.seeds}; "
         f"optimum p(right) = {OPTIMAL_P_RIGHT:.4f}, J = {OPTIMAL_VALUE:.3f}\n"
     )
     print("| variant | p(right) per seed | J(p) per seed | J(p) within 5% of optimum "
