@@ -1,7 +1,8 @@
 """``saei-train {psadpg,dqn} [--env ID] [--total-steps N] [--seed S] [--out DIR] [--resume] ...``
 
 With no flags: PSADPG on Acrobot-v1 with the paper's settings for 200000 steps,
-into ``runs/psadpg_Acrobot-v1_seed0``. Every hyperparameter of
+into ``runs/psadpg-Acrobot-v1-seed0`` (``metrics.csv``, ``summary.json``,
+``checkpoint.pt`` and, with matplotlib, ``learning_curve.png``). Every hyperparameter of
 :mod:`agents.config` is a flag (``--lr``, ``--critic``, ``--n-step``, ...). On
 Atari ids the Atari defaults of :func:`agents.config.atari_overrides` apply
 unless a flag sets the value. Exit status: 0 done, 2 bad input (one line on
@@ -78,6 +79,37 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def default_out(algo: str, env_id: str, seed: int) -> Path:
+    """The default run directory ``runs/ALGO-ENV-seedS`` (``/`` in ids becomes ``-``).
+
+    Example:
+        >>> default_out("psadpg", "ALE/Amidar-v5", 0).as_posix()
+        'runs/psadpg-ALE-Amidar-v5-seed0'
+    """
+    return Path("runs") / f"{algo}-{env_id.replace('/', '-')}-seed{seed}"
+
+
+def write_learning_curve(out: Path) -> Path | None:
+    """Draw ``out/learning_curve.png`` (needs matplotlib; skipped without it or without episodes).
+
+    Example:
+        >>> write_learning_curve(Path("no/such/run")) is None
+        True
+    """
+    try:
+        import matplotlib  # noqa: F401
+
+        from agents.plot import plot_runs
+    except ImportError:
+        return None
+    path = out / "learning_curve.png"
+    try:
+        plot_runs([out], path, title=out.name)
+    except (FileNotFoundError, ValueError):
+        return None
+    return path
+
+
 def resolve_config(algo: str, given: dict[str, Any]) -> Any:
     """Paper defaults, then Atari defaults for Atari ids, then the flags given.
 
@@ -117,9 +149,10 @@ def main(argv: list[str] | None = None) -> int:
         if out is None:
             if cfg is None:
                 raise CheckpointError("--resume needs --out DIR")
-            out = Path("runs") / f"{algo}_{cfg.env_id.replace('/', '-')}_seed{cfg.seed}"
+            out = default_out(algo, cfg.env_id, cfg.seed)
         trainer = Trainer(algo, cfg, out, resume=resume, progress=progress)
         summary = trainer.run()
+        curve = write_learning_curve(out)
     except (
         EnvSpecError,
         ActionSpaceError,
@@ -143,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"{algo} {summary['env_id']} seed {summary['seed']}: {summary['total_steps']} steps, "
         f"{summary['episodes']} episodes, mean_return_100 {mean_text}, "
-        f"{rate_text} env steps/s -> {out}"
+        f"{rate_text} env steps/s -> {out}" + (f" ({curve.name})" if curve else "")
     )
     return 0
 

@@ -243,3 +243,12 @@ def test_console_entry_points_are_the_mains():
         "saei-plot": "agents.plot:main",
     }
     assert callable(train_cli.main) and callable(evaluate_cli.main) and callable(plot_cli.main)
+
+
+def test_default_run_directory_and_learning_curve(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    argv = ["dqn", *FLAGS]
+    assert train_cli.main(argv) == 0
+    run = tmp_path / "runs" / "dqn-CartPole-v1-seed0"
+    for name in ("metrics.csv", "summary.json", "checkpoint.pt", "learning_curve.png"):
+        assert (run / name).is_file(), name
