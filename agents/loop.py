@@ -399,7 +399,6 @@ class Trainer:
                 file=sys.stderr,
             )
         t0 = time.perf_counter()
-        start_step = step
         last_postfix = 0.0
         e = eps(step)
         try:
@@ -470,7 +469,6 @@ class Trainer:
             if pbar is not None:
                 pbar.close()
             metrics_file.close()
-        seg_time = time.perf_counter() - t0
         summary = {
             "algo": self.algo,
             "env_id": cfg.env_id,
@@ -478,7 +476,8 @@ class Trainer:
             "total_steps": step,
             "episodes": episode,
             "final_mean_return_100": (sum(recent) / len(recent)) if recent else None,
-            "env_steps_per_s": (step - start_step) / seg_time if seg_time > 0 else None,
+            # over all segments of a resumed run (training time only, setup excluded)
+            "env_steps_per_s": step / state["wall_time"] if state["wall_time"] > 0 else None,
             "wall_time_s": state["wall_time"],
             "updates": updates,
             "complete": step >= total,
