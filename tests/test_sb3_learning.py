@@ -1,9 +1,17 @@
 """Stable-Baselines3's TD3 and SAC, unchanged, learn discrete tasks through the wrapper.
 
-Each run has a fixed seed and one torch thread, so it is deterministic; the
-budgets are the smallest that pass at that seed with a margin (see
-``CARTPOLE`` and ``BANDIT``). Settings: 64x64 networks, batch 128, 4 gradient
-steps every 4 env steps, learning rate 1e-3.
+Each run has a fixed seed (0) and one torch thread, so it is deterministic.
+Settings: 64x64 networks, batch 128, buffer 100k, 4 gradient steps every 4 env
+steps, learning rate 1e-3, SB3's defaults otherwise (TD3 without action noise:
+the env's sampling explores). Budgets (``BANDIT``, ``CARTPOLE``) are the
+smallest with a margin at that seed, from greedy evaluations every 2.5k steps
+(500 on the bandit) of longer runs:
+
+* TD3, CartPole, 20k steps: 500 in all 10 episodes (225 at 15k, 496 at 17.5k,
+  500 from 20k to 30k);
+* SAC, CartPole, 7.5k steps: mean 245.1 (173 at 2.5k, then 206-292 up to 20k);
+* TD3, bandit, 3k steps: accuracy 1.0 (all arms right from 1.5k to 5k steps);
+* SAC, bandit, 4k steps: accuracy 1.0 (all arms right from 2.5k to 6k steps).
 """
 
 from __future__ import annotations
