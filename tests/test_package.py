@@ -46,3 +46,42 @@ def test_ci_runs_exactly_the_readme_test_command():
     blocks = [b.split("```", 1)[0].strip() for b in readme.split("```bash\n")[1:3]]
     assert blocks[1].endswith("python -m pytest")
     assert blocks[1] in (ROOT / ".ci" / "run").read_text().splitlines()
+
+
+OLDEST_GYMNASIUM_VENV = ROOT / ".venv-rllib" / "bin" / "python"
+CORE_TESTS = [
+    "tests/test_simplex.py",
+    "tests/test_sampling.py",
+    "tests/test_wrappers.py",
+    "tests/test_vector.py",
+    "tests/test_policy.py",
+    "tests/test_registration.py",
+    "tests/test_mdp.py",
+    "tests/test_tabular_env.py",
+    "tests/test_short_corridor.py",
+    "tests/test_theorem.py",
+    "tests/test_testing.py",
+    "saei",
+]
+
+
+@pytest.mark.skipif(
+    not OLDEST_GYMNASIUM_VENV.exists(),
+    reason="no .venv-rllib (Gymnasium 1.2.2): create it with `bash scripts/rllib_venv.sh`",
+)
+def test_saei_passes_its_tests_on_gymnasium_1_2_2():
+    version = subprocess.run(
+        [str(OLDEST_GYMNASIUM_VENV), "-c", "import gymnasium; print(gymnasium.__version__)"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
+    assert version == "1.2.2"
+    result = subprocess.run(
+        [str(OLDEST_GYMNASIUM_VENV), "-m", "pytest", "-q", "-p", "no:cacheprovider", *CORE_TESTS],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert result.returncode == 0, result.stdout[-5000:] + result.stderr[-2000:]
