@@ -26,27 +26,10 @@ import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3 import DDPG
-from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import NormalActionNoise
 
 import saei
 from saei.integrations.sb3 import OneHotReplayBuffer, evaluate_on_task
-
-
-class ProgressBar(BaseCallback):
-    """A tqdm progress bar over env steps (SB3's own needs ``rich`` as well)."""
-
-    def _on_training_start(self) -> None:
-        from tqdm import tqdm
-
-        self.bar = tqdm(total=self.locals["total_timesteps"], unit="step", smoothing=0.1)
-
-    def _on_step(self) -> bool:
-        self.bar.update(self.training_env.num_envs)
-        return True
-
-    def _on_training_end(self) -> None:
-        self.bar.close()
 
 
 def train_and_evaluate(one_hot: bool, args: argparse.Namespace) -> tuple[float, float]:
@@ -68,7 +51,7 @@ def train_and_evaluate(one_hot: bool, args: argparse.Namespace) -> tuple[float, 
         device="cpu",
     )
     start = time.perf_counter()
-    model.learn(args.total_steps, callback=ProgressBar())
+    model.learn(args.total_steps, progress_bar=True)
     speed = args.total_steps / (time.perf_counter() - start)
     returns = evaluate_on_task(
         model, gym.make("CartPole-v1"), n_episodes=args.eval_episodes, mode="greedy"

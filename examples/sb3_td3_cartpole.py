@@ -18,26 +18,9 @@ import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3 import TD3
-from stable_baselines3.common.callbacks import BaseCallback
 
 import saei
 from saei.integrations.sb3 import evaluate_on_task
-
-
-class ProgressBar(BaseCallback):
-    """A tqdm progress bar over env steps (SB3's own needs ``rich`` as well)."""
-
-    def _on_training_start(self) -> None:
-        from tqdm import tqdm
-
-        self.bar = tqdm(total=self.locals["total_timesteps"], unit="step", smoothing=0.1)
-
-    def _on_step(self) -> bool:
-        self.bar.update(self.training_env.num_envs)
-        return True
-
-    def _on_training_end(self) -> None:
-        self.bar.close()
 
 
 def main() -> None:
@@ -64,7 +47,7 @@ def main() -> None:
         device="cpu",
     )
     start = time.perf_counter()
-    model.learn(args.total_steps, callback=ProgressBar())
+    model.learn(args.total_steps, progress_bar=True)
     seconds = time.perf_counter() - start
     print(
         f"trained {args.total_steps} steps in {seconds:.0f} s "
