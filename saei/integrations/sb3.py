@@ -24,7 +24,6 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import torch as th
 from gymnasium import spaces
 from numpy.typing import NDArray
 from stable_baselines3.common.base_class import BaseAlgorithm
@@ -125,7 +124,40 @@ def _relabel(
     return one_hot.reshape(np.shape(action)).astype(action.dtype, copy=False)
 
 
-class OneHotReplayBuffer(ReplayBuffer):
+class _OneHotRelabelling(ReplayBuffer):
+    """What the one-hot buffers add to SB3's: the task space's layout and ``add``.
+
+    Cooperative with every SB3 buffer class that derives from ``ReplayBuffer``
+    (placed first among the bases, its ``super()`` calls reach that class).
+    """
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Space[Any],
+        action_space: spaces.Space[Any],
+        *args: Any,
+        task_action_space: spaces.Discrete | spaces.MultiDiscrete | None = None,
+        **kwargs: Any,
+    ) -> None:
+        self.layout = _layout_for(action_space, task_action_space)
+        super().__init__(buffer_size, observation_space, action_space, *args, **kwargs)
+
+    def add(  # obs is a dict for DictReplayBuffer, as in SB3
+        self,
+        obs: Any,
+        next_obs: Any,
+        action: NDArray[Any],
+        reward: NDArray[Any],
+        done: NDArray[Any],
+        infos: list[dict[str, Any]],
+    ) -> None:
+        """Stores the transitions with ``action`` replaced by the scaled one-hots."""
+        action = _relabel(self.layout, self.n_envs, np.asarray(action), infos)
+        super().add(obs, next_obs, action, reward, done, infos)
+
+
+class OneHotReplayBuffer(_OneHotRelabelling):
     """An SB3 ``ReplayBuffer`` that stores the one-hot of the sampled action.
 
     Pass it as ``replay_buffer_class=`` to DDPG, TD3 or SAC trained on a
@@ -181,43 +213,8 @@ class OneHotReplayBuffer(ReplayBuffer):
         True
     """
 
-    def __init__(
-        self,
-        buffer_size: int,
-        observation_space: spaces.Space[Any],
-        action_space: spaces.Space[Any],
-        device: th.device | str = "auto",
-        n_envs: int = 1,
-        optimize_memory_usage: bool = False,
-        handle_timeout_termination: bool = True,
-        task_action_space: spaces.Discrete | spaces.MultiDiscrete | None = None,
-    ) -> None:
-        self.layout = _layout_for(action_space, task_action_space)
-        super().__init__(
-            buffer_size,
-            observation_space,
-            action_space,
-            device=device,
-            n_envs=n_envs,
-            optimize_memory_usage=optimize_memory_usage,
-            handle_timeout_termination=handle_timeout_termination,
-        )
 
-    def add(
-        self,
-        obs: NDArray[Any],
-        next_obs: NDArray[Any],
-        action: NDArray[Any],
-        reward: NDArray[Any],
-        done: NDArray[Any],
-        infos: list[dict[str, Any]],
-    ) -> None:
-        """Stores the transitions with ``action`` replaced by the scaled one-hots."""
-        action = _relabel(self.layout, self.n_envs, np.asarray(action), infos)
-        super().add(obs, next_obs, action, reward, done, infos)
-
-
-class OneHotNStepReplayBuffer(NStepReplayBuffer):
+class OneHotNStepReplayBuffer(_OneHotRelabelling, NStepReplayBuffer):
     """:class:`OneHotReplayBuffer` with n-step returns (SB3's ``NStepReplayBuffer``).
 
     SB3 sets up n-step returns (``n_steps=`` of DDPG/TD3/SAC) only for its own
@@ -248,47 +245,8 @@ class OneHotNStepReplayBuffer(NStepReplayBuffer):
         (5, [np.float32(-1.0), np.float32(1.0)])
     """
 
-    def __init__(
-        self,
-        buffer_size: int,
-        observation_space: spaces.Space[Any],
-        action_space: spaces.Space[Any],
-        device: th.device | str = "auto",
-        n_envs: int = 1,
-        optimize_memory_usage: bool = False,
-        handle_timeout_termination: bool = True,
-        n_steps: int = 3,
-        gamma: float = 0.99,
-        task_action_space: spaces.Discrete | spaces.MultiDiscrete | None = None,
-    ) -> None:
-        self.layout = _layout_for(action_space, task_action_space)
-        super().__init__(
-            buffer_size,
-            observation_space,
-            action_space,
-            device=device,
-            n_envs=n_envs,
-            optimize_memory_usage=optimize_memory_usage,
-            handle_timeout_termination=handle_timeout_termination,
-            n_steps=n_steps,
-            gamma=gamma,
-        )
 
-    def add(
-        self,
-        obs: NDArray[Any],
-        next_obs: NDArray[Any],
-        action: NDArray[Any],
-        reward: NDArray[Any],
-        done: NDArray[Any],
-        infos: list[dict[str, Any]],
-    ) -> None:
-        """Stores the transitions with ``action`` replaced by the scaled one-hots."""
-        action = _relabel(self.layout, self.n_envs, np.asarray(action), infos)
-        super().add(obs, next_obs, action, reward, done, infos)
-
-
-class OneHotDictReplayBuffer(DictReplayBuffer):
+class OneHotDictReplayBuffer(_OneHotRelabelling, DictReplayBuffer):
     """:class:`OneHotReplayBuffer` for ``Dict`` observation spaces (SB3's ``DictReplayBuffer``).
 
     Args:
@@ -309,41 +267,6 @@ class OneHotDictReplayBuffer(DictReplayBuffer):
         >>> buffer.actions[0]
         array([[-1., -1.,  1.]], dtype=float32)
     """
-
-    def __init__(
-        self,
-        buffer_size: int,
-        observation_space: spaces.Dict,
-        action_space: spaces.Space[Any],
-        device: th.device | str = "auto",
-        n_envs: int = 1,
-        optimize_memory_usage: bool = False,
-        handle_timeout_termination: bool = True,
-        task_action_space: spaces.Discrete | spaces.MultiDiscrete | None = None,
-    ) -> None:
-        self.layout = _layout_for(action_space, task_action_space)
-        super().__init__(
-            buffer_size,
-            observation_space,
-            action_space,
-            device=device,
-            n_envs=n_envs,
-            optimize_memory_usage=optimize_memory_usage,
-            handle_timeout_termination=handle_timeout_termination,
-        )
-
-    def add(  # type: ignore[override]  # SB3's own DictReplayBuffer.add does the same
-        self,
-        obs: dict[str, NDArray[Any]],
-        next_obs: dict[str, NDArray[Any]],
-        action: NDArray[Any],
-        reward: NDArray[Any],
-        done: NDArray[Any],
-        infos: list[dict[str, Any]],
-    ) -> None:
-        """Stores the transitions with ``action`` replaced by the scaled one-hots."""
-        action = _relabel(self.layout, self.n_envs, np.asarray(action), infos)
-        super().add(obs, next_obs, action, reward, done, infos)
 
 
 def _training_env(model: BaseAlgorithm) -> gym.Env[Any, Any] | None:
