@@ -1,9 +1,9 @@
 """Per-step cost of the surrogate wrapper, as ratios measured in one process.
 
-Prints, for each env, the median over repeats of (wrapped step time) / (raw
-step time), the raw env being stepped with the same task actions the wrapper
-sampled; and the median time to validate, normalise and sample a
-(1024, 18) batch in the vector wrapper's sampler.
+Prints, for each env, the median over interleaved repeats of (wrapped step
+time) / (raw step time), the raw env replaying the task actions the wrapper
+sampled (so both follow one trajectory); and the median time to validate,
+normalise and sample a (1024, 18) batch in the vector wrapper's sampler.
 
     python benchmarks/wrapper_overhead.py [--repeats 15] [--steps 20000]
 """
@@ -23,31 +23,61 @@ from saei.simplex import SimplexNormalization
 from saei.spaces import ActionLayout
 
 
-def _time_steps(env: gym.Env, actions: list, steps: int) -> float:
-    """Seconds per step over ``steps`` steps, resetting when an episode ends."""
+def _time_steps(env: gym.Env, actions: list, steps: int) -> tuple[float, list]:
+    """Seconds per step over ``steps`` steps from ``reset(seed=0)``, and the task actions.
+
+    Resets (unseeded) when an episode ends; returns the task action of every
+    step (``info["task_action"]`` for a surrogate env, the action itself else).
+    """
     env.reset(seed=0)
+    taken = []
     started = time.perf_counter()
     for t in range(steps):
-        _, _, terminated, truncated, _ = env.step(actions[t % len(actions)])
+        _, _, terminated, truncated, info = env.step(actions[t])
+        taken.append(info.get("task_action", actions[t]))
         if terminated or truncated:
             env.reset()
-    return (time.perf_counter() - started) / steps
+    return (time.perf_counter() - started) / steps, taken
 
 
 def step_ratio(env_id: str, steps: int, repeats: int) -> tuple[float, float, float]:
-    """Median raw step time, wrapped step time and their ratio (interleaved repeats)."""
+    """Median raw step time, wrapped step time and their ratio (interleaved repeats).
+
+    The raw env replays the task actions the wrapper sampled: the wrapper leaves
+    the task env's random stream untouched, so both follow the same trajectory
+    and step times compare like for like (an Atari step's cost depends on the
+    game state).
+    """
     raw = gym.make(env_id)
     wrapped = saei.SurrogateProbabilityEnv(gym.make(env_id))
     n = wrapped.action_space.shape[0]
     rng = np.random.default_rng(0)
-    probs = [p.astype(np.float32) for p in rng.dirichlet(np.ones(n), size=1024)]
-    tasks = [int(rng.choice(n, p=p / p.sum())) for p in probs]
+    probs = [p.astype(np.float32) for p in rng.dirichlet(np.ones(n), size=steps)]
+    _, tasks = _time_steps(wrapped, probs, steps)  # the sequence both envs then follow
     raw_times, wrapped_times = [], []
     for _ in range(repeats):
-        raw_times.append(_time_steps(raw, tasks, steps))
-        wrapped_times.append(_time_steps(wrapped, probs, steps))
+        raw_seconds, raw_taken = _time_steps(raw, tasks, steps)
+        wrapped_seconds, wrapped_taken = _time_steps(wrapped, probs, steps)
+        assert raw_taken == wrapped_taken == tasks, "the two runs diverged"
+        raw_times.append(raw_seconds)
+        wrapped_times.append(wrapped_seconds)
     ratios = [w / r for w, r in zip(wrapped_times, raw_times, strict=True)]
     return statistics.median(raw_times), statistics.median(wrapped_times), statistics.median(ratios)
+
+
+def noise_floor(env_id: str, steps: int, repeats: int) -> float:
+    """Median step-time ratio of two identical raw envs, timed the same way.
+
+    What the ratios above cannot resolve: a ratio within this distance of 1
+    is indistinguishable from no overhead.
+    """
+    first, second = gym.make(env_id), gym.make(env_id)
+    tasks = [first.action_space.sample() for _ in range(steps)]
+    ratios = [
+        _time_steps(second, tasks, steps)[0] / _time_steps(first, tasks, steps)[0]
+        for _ in range(repeats)
+    ]
+    return statistics.median(ratios)
 
 
 def batch_sampling_time(batch: int, n: int, repeats: int) -> float:
@@ -81,7 +111,11 @@ def main() -> None:
     for env_id in envs:
         steps = args.steps if env_id == "CartPole-v1" else max(args.steps // 10, 200)
         raw, wrapped, ratio = step_ratio(env_id, steps, args.repeats)
-        print(f"{env_id:16} {raw * 1e6:12.2f} {wrapped * 1e6:16.2f} {ratio:7.3f}")
+        floor = noise_floor(env_id, steps, args.repeats)
+        print(
+            f"{env_id:16} {raw * 1e6:12.2f} {wrapped * 1e6:16.2f} {ratio:7.3f}"
+            f"   (raw vs raw: {floor:.3f})"
+        )
     seconds = batch_sampling_time(1024, 18, args.repeats)
     print(f"vector sampler, (1024, 18) batch: {seconds * 1e6:.1f} us (median of {args.repeats})")
 

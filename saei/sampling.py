@@ -122,15 +122,21 @@ def index_from_uniform(probs: Sequence[float], u: float) -> int:
     return max(i for i, p in enumerate(probs) if p > 0.0)
 
 
-def index_columns(probs: FloatArray, u: FloatArray) -> NDArray[np.int64]:
+def index_columns(
+    probs: FloatArray, u: FloatArray, workspace: FloatArray | None = None
+) -> NDArray[np.int64]:
     """:func:`indices_from_uniform` for probabilities laid out ``(n, *batch)``.
 
     The cumulative sum runs as a loop over the (few) actions, each step a
     vectorised add over the batch: several times faster than ``np.cumsum``
-    along a short axis, and the same additions in the same order.
+    along a short axis, and the same additions in the same order. It is built
+    in ``workspace`` (a float64 array of ``probs.size`` entries) when given.
     """
     n = probs.shape[0]
-    cumulative = probs.reshape(n, -1).copy()
+    flat = probs.reshape(n, -1)
+    cumulative = flat.copy() if workspace is None else workspace.reshape(flat.shape)
+    if workspace is not None:
+        np.copyto(cumulative, flat)
     for i in range(1, n):
         np.add(cumulative[i - 1], cumulative[i], out=cumulative[i])
     indices = (cumulative <= np.reshape(u, -1)).sum(axis=0)
@@ -227,6 +233,7 @@ class ActionSampler:
         self._start = layout.starts[0]
         self._fast = probability_map.fast
         self._greedy = sampling == "greedy"
+        self._workspaces: dict[str, FloatArray] = {}
 
     def reseed(self, seed: Seed) -> None:
         """Restarts the sampling stream from ``seed``."""
@@ -271,11 +278,24 @@ class ActionSampler:
         if batch is None:
             batch = int(np.shape(actions)[0]) if np.ndim(actions) >= 1 else -1
         rows = validated(actions, (batch, self._n))
-        x = np.ascontiguousarray(rows.T, dtype=np.float64)
+        x = self._workspace("actions", (self._n, batch))
+        np.copyto(x, rows.T)
         allowed = None if masks is None else self.as_flat_mask(masks, (batch, self._n)).T
         columns = self.columns(x, allowed)
         u = None if self._greedy else self.uniforms.generator.random((len(self._blocks), batch))
         return self.layout.to_task_action(self._choose(columns, u)), columns.T
+
+    def _workspace(self, name: str, shape: tuple[int, ...]) -> FloatArray:
+        """A float64 scratch array kept between calls of the same batch shape.
+
+        NumPy allocates arrays over about 128 KiB with ``mmap``, so fresh large
+        temporaries on every step cost page faults; reusing them keeps
+        ``draw_batch`` several times faster for big batches.
+        """
+        buffer = self._workspaces.get(name)
+        if buffer is None or buffer.shape != shape:
+            buffer = self._workspaces[name] = np.empty(shape, dtype=np.float64)
+        return buffer
 
     def columns(self, x: FloatArray, allowed: NDArray[np.bool_] | None = None) -> FloatArray:
         """Probabilities of validated actions laid out ``(size, *batch)``.
@@ -317,5 +337,9 @@ class ActionSampler:
         if u is None:
             picks = [np.argmax(probs[lo:hi], axis=0) for lo, hi in self._blocks]
         else:
-            picks = [index_columns(probs[lo:hi], u[b]) for b, (lo, hi) in enumerate(self._blocks)]
+            workspace = self._workspace("cumulative", probs.shape)
+            picks = [
+                index_columns(probs[lo:hi], u[b], workspace[lo:hi])
+                for b, (lo, hi) in enumerate(self._blocks)
+            ]
         return np.stack(picks, axis=-1).astype(np.int64)
