@@ -32,7 +32,57 @@ class Batch(NamedTuple):
     discount: torch.Tensor
 
 
-class ReplayBuffer:
+class _ArrayStore:
+    """What both buffers share: named arrays with a write pointer, saved and restored whole.
+
+    Subclasses list their arrays in ``ARRAYS`` and keep ``ptr``, ``size``,
+    ``capacity`` and a seeded ``rng``; ``_extra_state`` holds anything else.
+    """
+
+    ARRAYS: tuple[str, ...] = ()
+    ptr: int
+    size: int
+    capacity: int
+    rng: np.random.Generator
+
+    def __len__(self) -> int:
+        return self.size
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the stored arrays."""
+        return sum(getattr(self, name).nbytes for name in self.ARRAYS)
+
+    def _extra_state(self) -> dict[str, Any]:
+        return {}
+
+    def _load_extra_state(self, state: dict[str, Any]) -> None:
+        pass
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to restore the buffer exactly (contents and RNG)."""
+        n = self.size
+        return {
+            "ptr": self.ptr,
+            "size": n,
+            "rng": self.rng.bit_generator.state,
+            **self._extra_state(),
+            **{name: getattr(self, name)[:n].copy() for name in self.ARRAYS},
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state_dict` saved."""
+        n = int(state["size"])
+        if n > self.capacity:
+            raise ValueError(f"saved buffer holds {n} transitions, capacity is {self.capacity}")
+        for name in self.ARRAYS:
+            getattr(self, name)[:n] = state[name]
+        self.ptr, self.size = int(state["ptr"]), n
+        self._load_extra_state(state)
+        self.rng.bit_generator.state = state["rng"]
+
+
+class ReplayBuffer(_ArrayStore):
     """Uniform replay of (obs, action, reward, next_obs, terminated, discount).
 
     Args:
@@ -55,6 +105,8 @@ class ReplayBuffer:
         >>> b.obs.shape, [round(d, 6) for d in b.discount.tolist()]
         (torch.Size([3, 2]), [0.9, 0.9, 0.9])
     """
+
+    ARRAYS = ("obs", "next_obs", "action", "reward", "terminated", "discount")
 
     def __init__(
         self,
@@ -80,15 +132,6 @@ class ReplayBuffer:
         self.size = 0
         self.rng = np.random.default_rng(seed)
         self._out: dict[int, tuple[dict[str, np.ndarray], Batch]] = {}
-
-    def __len__(self) -> int:
-        return self.size
-
-    @property
-    def nbytes(self) -> int:
-        """Bytes held by the stored arrays."""
-        arrays = (self.obs, self.next_obs, self.action, self.reward, self.terminated)
-        return sum(a.nbytes for a in arrays) + self.discount.nbytes
 
     def add(
         self,
@@ -134,29 +177,6 @@ class ReplayBuffer:
         for name, out in arrays.items():
             np.take(getattr(self, name), idx, axis=0, out=out)
         return batch
-
-    def state_dict(self) -> dict[str, Any]:
-        """Everything needed to restore the buffer exactly (contents and RNG)."""
-        n = self.size
-        return {
-            "ptr": self.ptr,
-            "size": n,
-            "rng": self.rng.bit_generator.state,
-            **{
-                k: getattr(self, k)[:n].copy()
-                for k in ("obs", "next_obs", "action", "reward", "terminated", "discount")
-            },
-        }
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore what :meth:`state_dict` saved."""
-        n = int(state["size"])
-        if n > self.capacity:
-            raise ValueError(f"saved buffer holds {n} transitions, capacity is {self.capacity}")
-        for k in ("obs", "next_obs", "action", "reward", "terminated", "discount"):
-            getattr(self, k)[:n] = state[k]
-        self.ptr, self.size = int(state["ptr"]), n
-        self.rng.bit_generator.state = state["rng"]
 
 
 class NStepWriter:
@@ -227,7 +247,7 @@ class NStepWriter:
         self.pending = deque(state["pending"])
 
 
-class FrameReplayBuffer:
+class FrameReplayBuffer(_ArrayStore):
     """Atari replay that stores each 84x84 uint8 frame once.
 
     A slot holds the newest frame of the observation a transition started from,
@@ -262,6 +282,8 @@ class FrameReplayBuffer:
         True
     """
 
+    ARRAYS = ("frames", "action", "reward", "terminated", "pos", "valid")
+
     def __init__(
         self,
         capacity: int,
@@ -290,15 +312,6 @@ class FrameReplayBuffer:
         self.rng = np.random.default_rng(seed)
         self._back = np.arange(self.stack - 1, -1, -1, dtype=np.int64)
         self._out: dict[int, tuple[dict[str, np.ndarray], Batch]] = {}
-
-    def __len__(self) -> int:
-        return self.size
-
-    @property
-    def nbytes(self) -> int:
-        """Bytes held by the stored arrays."""
-        arrays = (self.frames, self.action, self.reward, self.terminated, self.pos, self.valid)
-        return sum(a.nbytes for a in arrays)
 
     @property
     def bytes_per_transition(self) -> float:
@@ -407,32 +420,12 @@ class FrameReplayBuffer:
         np.take(self.terminated, idx, out=arrays["terminated"])
         return batch
 
-    def state_dict(self) -> dict[str, Any]:
-        """Everything needed to restore the buffer exactly."""
-        n = self.size
-        return {
-            "ptr": self.ptr,
-            "size": n,
-            "episode_pos": self._episode_pos,
-            "new_episode": self._new_episode,
-            "rng": self.rng.bit_generator.state,
-            **{
-                k: getattr(self, k)[:n].copy()
-                for k in ("frames", "action", "reward", "terminated", "pos", "valid")
-            },
-        }
+    def _extra_state(self) -> dict[str, Any]:
+        return {"episode_pos": self._episode_pos, "new_episode": self._new_episode}
 
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore what :meth:`state_dict` saved."""
-        n = int(state["size"])
-        if n > self.capacity:
-            raise ValueError(f"saved buffer holds {n} slots, capacity is {self.capacity}")
-        for k in ("frames", "action", "reward", "terminated", "pos", "valid"):
-            getattr(self, k)[:n] = state[k]
-        self.ptr, self.size = int(state["ptr"]), n
+    def _load_extra_state(self, state: dict[str, Any]) -> None:
         self._episode_pos = int(state["episode_pos"])
         self._new_episode = bool(state["new_episode"])
-        self.rng.bit_generator.state = state["rng"]
 
 
 __all__ = ["Batch", "FrameReplayBuffer", "NStepWriter", "ReplayBuffer"]
