@@ -17,14 +17,13 @@ import numpy as np
 from saei.sampling import SAMPLINGS, ActionSampler, Sampling
 from saei.simplex import SimplexNormalization, as_finite_array
 from saei.spaces import ActionLayout
+from saei.wrappers import _SurrogateEnv
 
 __all__ = ["TaskPolicy"]
 
 
 def _surrogate_sampler(env: gym.Env[Any, Any] | None) -> ActionSampler | None:
     """The sampler of the first surrogate wrapper in ``env``'s wrapper chain."""
-    from saei.wrappers import _SurrogateEnv
-
     while isinstance(env, gym.Wrapper):
         if isinstance(env, _SurrogateEnv):
             return env.sampler

@@ -134,8 +134,10 @@ def index_columns(
     """
     n = probs.shape[0]
     flat = probs.reshape(n, -1)
-    cumulative = flat.copy() if workspace is None else workspace.reshape(flat.shape)
-    if workspace is not None:
+    if workspace is None:
+        cumulative = flat.copy()
+    else:
+        cumulative = workspace.reshape(flat.shape)
         np.copyto(cumulative, flat)
     for i in range(1, n):
         np.add(cumulative[i - 1], cumulative[i], out=cumulative[i])
