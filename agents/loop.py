@@ -52,6 +52,8 @@ from agents.rundir import claim_run_dirs
 from agents.schedules import LinearSchedule
 
 DEVICES = ("auto", "cpu", "cuda")
+#: What ``Trainer(compile=...)`` / ``saei-train --compile`` puts through ``torch.compile``.
+COMPILE_MODES = ("none", "optimizer", "update")
 
 
 class DeviceError(ValueError):
@@ -242,7 +244,10 @@ class Trainer:
             only, removed once the env and agents are built).
         progress: show a tqdm progress bar.
         device: ``cpu``, ``cuda`` or ``auto``.
-        compile: run the update step through ``torch.compile``.
+        compile: what goes through ``torch.compile`` (:data:`COMPILE_MODES`):
+            ``none``; ``optimizer``, the optimiser steps (their elementwise
+            kernels fused: pays once the networks are large, e.g. MinAtar's);
+            ``update``, the whole update (graph breaks at ``autograd.grad``).
         tensorboard: a directory for TensorBoard logs (one sub-directory per seed).
         total_steps: on resume, a new ``total_steps`` (extends finished runs or
             shortens unfinished ones); ``None`` keeps the checkpoints' own.
@@ -265,7 +270,7 @@ class Trainer:
         overwrite: bool = False,
         progress: bool = True,
         device: str = "cpu",
-        compile: bool = False,
+        compile: str = "none",
         tensorboard: str | Path | None = None,
         total_steps: int | None = None,
     ) -> None:
@@ -274,6 +279,8 @@ class Trainer:
         self.outs = [Path(d) for d in dirs]
         self.progress = progress
         self.device = resolve_device(device)
+        if compile not in COMPILE_MODES:
+            raise ConfigError(f"compile must be one of {COMPILE_MODES}, got {compile!r}")
         self.compile = compile
         self.tensorboard = None if tensorboard is None else Path(tensorboard)
         self.new_total = total_steps
@@ -319,7 +326,12 @@ class Trainer:
         probe.close()
         self.envs = make_seed_envs(cfg.env_id, len(seeds), self.agent.wrap_env, cfg.clip_rewards)
         self.replay = make_replay(self.agent, cfg, self.device)
-        self.update = torch.compile(self.agent.update) if self.compile else self.agent.update
+        self.update = self.agent.update
+        if self.compile == "update":
+            self.update = torch.compile(self.agent.update)
+        elif self.compile == "optimizer":
+            for opt in self.agent.optimizers.values():
+                opt.step = torch.compile(opt.step)  # type: ignore[method-assign,assignment]
 
     def _load_for_resume(self, out: Path) -> dict[str, Any]:
         ckpt = load_checkpoint(out / "checkpoint.pt", self.algo)
@@ -569,6 +581,7 @@ class Trainer:
 
 
 __all__ = [
+    "COMPILE_MODES",
     "DEVICES",
     "DeviceError",
     "Interrupted",

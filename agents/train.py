@@ -49,7 +49,7 @@ from agents.config import (
     minatar_overrides,
 )
 from agents.envs import ActionSpaceError, EnvSpecError, is_atari, is_minatar
-from agents.loop import DEVICES, DeviceError, Interrupted, Trainer
+from agents.loop import COMPILE_MODES, DEVICES, DeviceError, Interrupted, Trainer
 from agents.rundir import RunDirError
 
 _CHOICES = {"critic": CRITICS, "store": STORES, "loss": LOSSES, "optimizer": OPTIMIZERS}
@@ -98,7 +98,11 @@ def build_parser() -> argparse.ArgumentParser:
         mode.add_argument("--overwrite", action="store_true", help="replace runs already there")
         p.add_argument("--no-progress", action="store_true", help="no progress bar")
         p.add_argument("--device", choices=DEVICES, help="default cpu; auto: CUDA if available")
-        p.add_argument("--compile", type=_bool, help="torch.compile the update (default false)")
+        p.add_argument(
+            "--compile",
+            choices=COMPILE_MODES,
+            help="torch.compile the optimiser steps or the whole update (default none)",
+        )
         p.add_argument("--tensorboard", type=Path, help="also log to TensorBoard in this directory")
         defaults = make_config(algo)
         for f in config_fields(algo):
@@ -189,7 +193,7 @@ def _train(algo: str, args: dict[str, Any]) -> tuple[list[dict[str, Any]], list[
     options = {
         "progress": not args.pop("no_progress", False),
         "device": args.pop("device", "cpu"),
-        "compile": args.pop("compile", False),
+        "compile": args.pop("compile", "none"),
         "tensorboard": args.pop("tensorboard", None),
     }
     out, many = args.pop("out", None), "seeds" in args

@@ -11,10 +11,13 @@ For K seeds the rate is the aggregate: K x steps / wall time.
 
     python benchmarks/throughput.py --steps 10000 --repeats 3 --seeds 5 --max-seeds 20
 
-``--compile`` adds the batched runs with ``torch.compile``'d updates (the
-compile time is part of their run). ``--atari`` instead measures Amidar: the
-preprocessed env alone with random actions, each learner before learning
-starts (acting only) and with updates.
+``--compile`` adds the batched runs with ``--compile update`` and
+``--compile optimizer`` (the compile time is part of their run). ``--atari``
+instead measures Amidar: the preprocessed env alone with random actions, each
+learner before learning starts (acting only) and with updates. ``--minatar``
+measures MinAtar Breakout training (its preset: 3x3x16 conv, 128 units,
+centered RMSProp, batch 32), K seeds batched, eager vs ``--compile optimizer``,
+learning from step 500.
 """
 
 from __future__ import annotations
@@ -30,13 +33,13 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from agents.config import atari_overrides, make_config
+from agents.config import atari_overrides, make_config, minatar_overrides
 from agents.envs import make_task_env
 from agents.loop import Trainer
 
 
 def ours(
-    algo: str, steps: int, seeds: list[int], compile: bool = False, **overrides: object
+    algo: str, steps: int, seeds: list[int], compile: str = "none", **overrides: object
 ) -> float:
     """Aggregate env steps/s of one batched run of ``seeds`` (compile time included)."""
     settings = {
@@ -104,11 +107,11 @@ def acrobot(args: argparse.Namespace) -> None:
         f"ours DQN, {len(k)} seeds": lambda r: ours("dqn", args.steps, k),
         f"ours PSADPG, {len(k)} seeds": lambda r: ours("psadpg", args.steps, k),
     }
-    if args.compile:
-        learners[f"ours DQN, {len(k)} seeds, compiled"] = lambda r: ours("dqn", args.steps, k, True)
-        learners[f"ours PSADPG, {len(k)} seeds, compiled"] = lambda r: ours(
-            "psadpg", args.steps, k, True
-        )
+    for mode in ("update", "optimizer") if args.compile else ():
+        for algo, name in (("dqn", "DQN"), ("psadpg", "PSADPG")):
+            learners[f"ours {name}, {len(k)} seeds, --compile {mode}"] = (
+                lambda r, algo=algo, mode=mode: ours(algo, args.steps, k, mode)
+            )
     rates: dict[str, list[float]] = {name: [] for name in learners}
     for r in range(args.repeats):
         for name, run in learners.items():
@@ -156,6 +159,27 @@ def amidar(args: argparse.Namespace) -> None:
     print(f"PSADPG / DQN while training: {ratio:.2f}x")
 
 
+def minatar(args: argparse.Namespace) -> None:
+    k = list(range(args.seeds))
+    preset = {**minatar_overrides(), "env_id": "MinAtar/Breakout-v1", "learning_starts": 500}
+    learners = {
+        f"ours {name}, {len(k)} seeds, --compile {mode}": (
+            lambda r, algo=algo, mode=mode: ours(algo, args.steps, k, mode, **preset)
+        )
+        for algo, name in (("dqn", "DQN"), ("psadpg", "PSADPG"))
+        for mode in ("none", "optimizer")
+    }
+    rates: dict[str, list[float]] = {name: [] for name in learners}
+    for r in range(args.repeats):
+        for name, run in learners.items():
+            rates[name].append(run(r))
+        print(f"round {r}: " + ", ".join(f"{n} {v[-1]:.0f}" for n, v in rates.items()), flush=True)
+    for name in ("DQN", "PSADPG"):
+        base = f"ours {name}, {len(k)} seeds, --compile none"
+        mine = {n: v for n, v in rates.items() if f" {name}, " in n}
+        report(f"MinAtar/Breakout-v1, {name}, {args.steps} steps per seed", mine, base)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=10_000)
@@ -163,10 +187,11 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=5, help="K for the batched runs")
     parser.add_argument("--max-seeds", type=int, default=0, help="also one run with this K")
     parser.add_argument("--atari", action="store_true", help="measure Amidar instead")
+    parser.add_argument("--minatar", action="store_true", help="measure MinAtar Breakout instead")
     parser.add_argument("--compile", action="store_true", help="add torch.compile'd runs")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    amidar(args) if args.atari else acrobot(args)
+    amidar(args) if args.atari else minatar(args) if args.minatar else acrobot(args)
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ import torch
 
 from agents import train as train_cli
 from agents.checkpoint import load_checkpoint
-from agents.config import make_config
+from agents.config import ConfigError, make_config
 from agents.loop import DeviceError, Interrupted, Trainer, resolve_device
 
 FAST = {
@@ -156,10 +156,17 @@ def test_tensorboard_logs_cleanrl_names(tmp_path):
     assert {"losses/td_loss", "losses/actor_loss"} <= tags
 
 
-def test_compiled_update_trains_like_the_eager_one(tmp_path):
+@pytest.mark.parametrize("mode", ["update", "optimizer"])
+def test_compiled_update_trains_like_the_eager_one(tmp_path, mode):
     cfg = make_config("dqn", **{**FAST, "total_steps": 500, "learning_starts": 100})
     (eager,) = Trainer("dqn", cfg, tmp_path / "e", progress=False).run()
-    (compiled,) = Trainer("dqn", cfg, tmp_path / "c", progress=False, compile=True).run()
-    assert compiled["compile"] and eager["episodes"] == compiled["episodes"]
+    (compiled,) = Trainer("dqn", cfg, tmp_path / "c", progress=False, compile=mode).run()
+    assert compiled["compile"] == mode and eager["episodes"] == compiled["episodes"]
     for a, b in zip(_rows(tmp_path / "e"), _rows(tmp_path / "c"), strict=True):
         assert a["return"] == b["return"]
+
+
+def test_an_unknown_compile_mode_is_refused_before_anything_is_built(tmp_path):
+    with pytest.raises(ConfigError, match=r"compile must be one of \('none', 'optimizer'"):
+        Trainer("dqn", make_config("dqn"), tmp_path / "run", compile=True)  # type: ignore[arg-type]
+    assert not (tmp_path / "run").exists()

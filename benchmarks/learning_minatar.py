@@ -21,9 +21,9 @@ exists is aggregated into ``--doc`` (table, stability, the two claims) and
 ``--figure`` (learning curves with seed bands). The wall time of each part
 is printed and kept in ``OUT/timings.json``.
 
-    python benchmarks/minatar.py --frames 500000            # everything
-    python benchmarks/minatar.py --games Breakout --learners psadpg dqn --frames 20000
-    python benchmarks/minatar.py --report-only              # aggregate what exists
+    python benchmarks/learning_minatar.py --frames 500000            # everything
+    python benchmarks/learning_minatar.py --games Breakout --learners psadpg dqn --frames 20000
+    python benchmarks/learning_minatar.py --report-only              # aggregate what exists
 """
 
 from __future__ import annotations
@@ -40,13 +40,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-# The repository this script lives in, ahead of any installed copy (the runs'
-# subprocesses run `python -m agents.train` from the working directory alike);
-# and not this script's folder, or `import minatar` would import this file.
-_HERE = Path(__file__).resolve().parent
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
-sys.path.insert(0, str(_HERE.parent))
 
 GAMES = ("Breakout", "Asterix", "Freeway", "Seaquest", "SpaceInvaders")
 LEARNERS = ("psadpg", "dqn", "psadpg-icl", "sb3-dqn", "sb3-td3")
@@ -89,7 +82,7 @@ def train_ours(learner: str, game: str, seeds: list[int], args: argparse.Namespa
     algo = "dqn" if learner == "dqn" else "psadpg"
     argv = [sys.executable, "-m", "agents.train", algo, "--env", env_id(game)]
     argv += ["--seeds", *map(str, seeds), "--out", str(args.out / learner)]
-    argv += ["--total-steps", str(args.frames), "--no-progress"]
+    argv += ["--total-steps", str(args.frames), "--no-progress", "--compile", args.compile]
     if all((d / "checkpoint.pt").is_file() for d in dirs):
         argv += ["--resume"]
     else:
@@ -494,6 +487,12 @@ def main() -> None:
     parser.add_argument("--full-budget", type=int, default=500_000, help="the claims' budget")
     parser.add_argument("--checkpoint-every", type=int, default=10_000)
     parser.add_argument("--eval-episodes", type=int, default=10)
+    parser.add_argument(
+        "--compile",
+        default="optimizer",
+        choices=("none", "optimizer", "update"),
+        help="saei-train --compile for our learners (default optimizer: faster here)",
+    )
     parser.add_argument("--out", type=Path, default=Path("runs/minatar"))
     parser.add_argument("--figure", type=Path, default=Path("docs/minatar.png"))
     parser.add_argument("--report-only", action="store_true")
