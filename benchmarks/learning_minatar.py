@@ -16,14 +16,18 @@ skip). Re-running the same command extends the same runs: unfinished or
 shorter runs are resumed from their checkpoints (``saei-train --resume
 --total-steps FRAMES``; SB3 runs save model + replay every
 ``--checkpoint-every`` steps), finished ones are skipped. Each final policy
-is evaluated greedily and sampled (``--eval-episodes``); then every run that
-exists is aggregated into ``--doc`` (table, stability, the two claims) and
-``--figure`` (learning curves with seed bands). The wall time of each part
-is printed and kept in ``OUT/timings.json``.
+is evaluated greedily and sampled (``--eval-episodes``); then the runs of the
+games and learners asked for are aggregated at their equal budget: a table
+with the stability measures and the two claims is printed, the numbers go to
+``OUT/results-<figure name>.json`` and the learning curves with seed bands to
+``--figure`` (default ``OUT/minatar.png``). The wall time of each part is
+printed and kept in ``OUT/timings.json``. Our learners train with
+``saei-train --compile optimizer`` (``--compile``).
 
     python benchmarks/learning_minatar.py --frames 500000            # everything
     python benchmarks/learning_minatar.py --games Breakout --learners psadpg dqn --frames 20000
-    python benchmarks/learning_minatar.py --report-only              # aggregate what exists
+    python benchmarks/learning_minatar.py --report-only --learners psadpg dqn \
+        --figure docs/minatar.png                                    # aggregate what exists
 """
 
 from __future__ import annotations
@@ -40,6 +44,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+# This checkout ahead of any installed copy (its `python -m agents.train`
+# subprocesses run from the working directory alike).
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from agents.loop import COMPILE_MODES  # noqa: E402
 
 GAMES = ("Breakout", "Asterix", "Freeway", "Seaquest", "SpaceInvaders")
 LEARNERS = ("psadpg", "dqn", "psadpg-icl", "sb3-dqn", "sb3-td3")
@@ -362,8 +372,10 @@ def aggregate(args: argparse.Namespace, timings: dict[str, float]) -> None:
     import matplotlib.pyplot as plt
 
     rows: dict[tuple[str, str], dict[str, Any]] = {}
-    fig, axes = plt.subplots(1, len(GAMES), figsize=(4.2 * len(GAMES), 3.6))
-    for ax, game in zip(axes, GAMES, strict=True):
+    fig, axes = plt.subplots(
+        1, len(args.games), figsize=(4.2 * len(args.games), 3.6), squeeze=False
+    )
+    for ax, game in zip(axes[0], args.games, strict=True):
         present = {}
         for learner in args.learners:  # the equal budget is over the learners asked for
             dirs = [d for d in run_dirs(args.out, learner, game, list(range(10))) if reached(d)]
@@ -397,16 +409,17 @@ def aggregate(args: argparse.Namespace, timings: dict[str, float]) -> None:
             ax.fill_between(grid, mean - std, mean + std, alpha=0.2)
         ax.set_title(f"MinAtar/{game}-v1")
         ax.set_xlabel("frames")
-    axes[0].set_ylabel(f"training return (mean of last {WINDOW} episodes)")
-    axes[0].legend(fontsize=7)
+    axes[0, 0].set_ylabel(f"training return (mean of last {WINDOW} episodes)")
+    axes[0, 0].legend(fontsize=7)
     fig.tight_layout()
     args.figure.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.figure, dpi=110)
-    (args.out / "results.json").write_text(
+    results = args.out / f"results-{args.figure.stem}.json"
+    results.write_text(
         json.dumps({f"{g}/{lrn}": v for (g, lrn), v in rows.items()}, indent=1) + "\n"
     )
     print(report(rows, args, timings))
-    print(f"figure -> {args.figure}; numbers -> {args.out / 'results.json'}")
+    print(f"figure -> {args.figure}; numbers -> {results}")
 
 
 def claims(rows: dict[tuple[str, str], dict[str, Any]], full: int) -> list[str]:
@@ -478,6 +491,15 @@ def report(
     return "\n".join(out)
 
 
+def record_timing(path: Path, part: str, seconds: float) -> None:
+    """Append ``{part: seconds}`` to the JSON list at ``path``, replaced atomically
+    (several invocations may share one ``--out``)."""
+    old = json.loads(path.read_text()) if path.is_file() else []
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps([*old, {part: seconds}], indent=1) + "\n")
+    os.replace(tmp, path)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--games", nargs="+", default=list(GAMES), choices=GAMES)
@@ -490,14 +512,15 @@ def main() -> None:
     parser.add_argument(
         "--compile",
         default="optimizer",
-        choices=("none", "optimizer", "update"),
+        choices=COMPILE_MODES,
         help="saei-train --compile for our learners (default optimizer: faster here)",
     )
     parser.add_argument("--out", type=Path, default=Path("runs/minatar"))
-    parser.add_argument("--figure", type=Path, default=Path("docs/minatar.png"))
+    parser.add_argument("--figure", type=Path, help="learning curves (default OUT/minatar.png)")
     parser.add_argument("--report-only", action="store_true")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
+    args.figure = args.figure or args.out / "minatar.png"
     timings: dict[str, float] = {}
     if not args.report_only:
         for game in args.games:
@@ -516,9 +539,7 @@ def main() -> None:
                 key = f"{learner} {game} {len(seeds)} seeds to {args.frames} frames (+ eval)"
                 timings[key] = time.perf_counter() - start
                 print(f"[time] {key}: {timings[key]:.0f} s", flush=True)
-        path = args.out / "timings.json"
-        old = json.loads(path.read_text()) if path.is_file() else []
-        path.write_text(json.dumps([*old, timings], indent=1) + "\n")
+                record_timing(args.out / "timings.json", key, timings[key])
     aggregate(args, timings)
 
 

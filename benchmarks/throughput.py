@@ -17,7 +17,7 @@ instead measures Amidar: the preprocessed env alone with random actions, each
 learner before learning starts (acting only) and with updates. ``--minatar``
 measures MinAtar Breakout training (its preset: 3x3x16 conv, 128 units,
 centered RMSProp, batch 32), K seeds batched, eager vs ``--compile optimizer``,
-learning from step 500.
+learning from step 500 (``--compile`` and ``--max-seeds`` apply to Acrobot only).
 """
 
 from __future__ import annotations
@@ -51,6 +51,8 @@ def ours(
         **overrides,
     }
     cfg = make_config(algo, **settings)
+    if compile != "none":  # a fresh compile per run: Dynamo's recompile limit is per code object
+        torch._dynamo.reset()
     with tempfile.TemporaryDirectory() as d:
         dirs = [Path(d) / f"s{s}" for s in seeds]
         trainer = Trainer(algo, cfg, dirs, seeds=seeds, progress=False, compile=compile)
@@ -161,7 +163,13 @@ def amidar(args: argparse.Namespace) -> None:
 
 def minatar(args: argparse.Namespace) -> None:
     k = list(range(args.seeds))
-    preset = {**minatar_overrides(), "env_id": "MinAtar/Breakout-v1", "learning_starts": 500}
+    preset = {
+        **minatar_overrides(),
+        "env_id": "MinAtar/Breakout-v1",
+        "learning_starts": 500,
+        "grad_clip": 0.0,  # MinAtar does not clip (ours() clips DQN at 10 for Acrobot)
+        "checkpoint_every": 0,
+    }
     learners = {
         f"ours {name}, {len(k)} seeds, --compile {mode}": (
             lambda r, algo=algo, mode=mode: ours(algo, args.steps, k, mode, **preset)
@@ -186,8 +194,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seeds", type=int, default=5, help="K for the batched runs")
     parser.add_argument("--max-seeds", type=int, default=0, help="also one run with this K")
-    parser.add_argument("--atari", action="store_true", help="measure Amidar instead")
-    parser.add_argument("--minatar", action="store_true", help="measure MinAtar Breakout instead")
+    which = parser.add_mutually_exclusive_group()
+    which.add_argument("--atari", action="store_true", help="measure Amidar instead")
+    which.add_argument("--minatar", action="store_true", help="measure MinAtar Breakout instead")
     parser.add_argument("--compile", action="store_true", help="add torch.compile'd runs")
     args = parser.parse_args()
     torch.set_num_threads(1)

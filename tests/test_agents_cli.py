@@ -14,7 +14,7 @@ from agents import evaluate as evaluate_cli
 from agents import plot as plot_cli
 from agents import train as train_cli
 from agents.checkpoint import CheckpointError, load_checkpoint
-from agents.config import make_config
+from agents.config import ConfigError, make_config
 from agents.loop import Interrupted, Trainer
 from agents.rundir import RunDirError
 
@@ -179,6 +179,17 @@ def test_cli_non_discrete_env(tmp_path, capsys):
 
 def test_cli_bad_hyperparameter(tmp_path, capsys):
     _cli_error(capsys, ["dqn", "--gamma", "2", "--out", str(tmp_path / "x")], "gamma must be in")
+
+
+def test_an_unknown_compile_mode_is_refused_before_anything_is_built(tmp_path, capsys):
+    with pytest.raises(ConfigError, match=r"compile must be one of \('none', 'optimizer'"):
+        Trainer("dqn", make_config("dqn"), tmp_path / "run", compile=True)  # type: ignore[arg-type]
+    assert not (tmp_path / "run").exists()
+    with pytest.raises(SystemExit) as exit_info:
+        train_cli.main(["dqn", "--compile", "true", "--out", str(tmp_path / "run")])
+    assert exit_info.value.code == 2
+    assert "--compile: invalid choice: 'true'" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
 
 
 def test_cli_missing_checkpoint(tmp_path, capsys):

@@ -5,12 +5,13 @@ import json
 import signal
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
 from agents import train as train_cli
 from agents.checkpoint import load_checkpoint
-from agents.config import ConfigError, make_config
+from agents.config import make_config
 from agents.loop import DeviceError, Interrupted, Trainer, resolve_device
 
 FAST = {
@@ -166,7 +167,16 @@ def test_compiled_update_trains_like_the_eager_one(tmp_path, mode):
         assert a["return"] == b["return"]
 
 
-def test_an_unknown_compile_mode_is_refused_before_anything_is_built(tmp_path):
-    with pytest.raises(ConfigError, match=r"compile must be one of \('none', 'optimizer'"):
-        Trainer("dqn", make_config("dqn"), tmp_path / "run", compile=True)  # type: ignore[arg-type]
-    assert not (tmp_path / "run").exists()
+def test_compiled_rmsprop_steps_train_psadpg_like_the_eager_ones(tmp_path):
+    """PSADPG's two centered-RMSProp optimisers, compiled: the same run up to float rounding."""
+    cfg = make_config(
+        "psadpg", **{**FAST, "total_steps": 500, "learning_starts": 100, "optimizer": "rmsprop"}
+    )
+    Trainer("psadpg", cfg, tmp_path / "e", progress=False).run()
+    Trainer("psadpg", cfg, tmp_path / "c", progress=False, compile="optimizer").run()
+    eager, compiled = _rows(tmp_path / "e"), _rows(tmp_path / "c")
+    assert [r["return"] for r in eager] == [r["return"] for r in compiled]
+    for column in ("loss", "actor_loss"):
+        a = np.array([float(r[column]) for r in eager if r[column]])
+        b = np.array([float(r[column]) for r in compiled if r[column]])
+        assert len(a) > 0 and np.allclose(a, b, rtol=1e-4, atol=1e-6), np.abs(a - b).max()
