@@ -428,7 +428,7 @@ def claims(rows: dict[tuple[str, str], dict[str, Any]], full: int) -> list[str]:
     if not games:
         return ["No game has both PSADPG and DQN runs yet: both claims unclear."]
     budget = min(rows[(g, "psadpg")]["budget"] for g in games)
-    short = budget < full
+    at = "at this budget" if budget < full else "at the full budget"
     stable, near = [], []
     for g in games:
         p, d = rows[(g, "psadpg")], rows[(g, "dqn")]
@@ -440,29 +440,25 @@ def claims(rows: dict[tuple[str, str], dict[str, Any]], full: int) -> list[str]:
         f"{g}: drop {pd:.2f} vs {dd:.2f}, spread {ps:.2f} vs {ds:.2f}"
         for g, pd, dd, ps, ds in stable
     )
-    if short:
-        verdict = "unclear at this budget"
-    elif n_more_stable > len(games) / 2:
+    if n_more_stable > len(games) / 2:
         verdict = "holds"
     elif n_less_stable > len(games) / 2:
         verdict = "fails"
     else:
         verdict = "unclear"
     lines.append(
-        f'- **"PSADPG performs more stable than DQN"**: {verdict} ({budget} frames of '
+        f'- **"PSADPG performs more stable than DQN"**: {verdict} {at} ({budget} frames of '
         f"{full}). PSADPG is more stable (smaller mean largest drop *and* no larger seed "
         f"spread) on {n_more_stable} of {len(games)} games, less stable on "
         f"{n_less_stable}. PSADPG vs DQN — {detail}."
     )
     n_near = sum(p >= 0.8 * d or p >= d - s for _, p, d, s in near)
     detail = "; ".join(f"{g}: {p:.2f} vs {d:.2f} (± {s:.2f})" for g, p, d, s in near)
-    if short:
-        verdict = "unclear at this budget"
-    else:
-        verdict = "holds" if n_near > len(games) / 2 else "fails"
+    verdict = "holds" if n_near > len(games) / 2 else "fails"
     lines.append(
         f'- **"PSADPG almost achieves the result of DQN"** (read as: PSADPG\'s mean '
-        f"final return >= 80% of DQN's, or within one DQN seed std): {verdict}; it is on "
+        f"final return >= 80% of DQN's, or within one DQN seed std): {verdict} {at} "
+        f"({budget} frames of {full}); it is on "
         f"{n_near} of {len(games)} games. Final training return, PSADPG vs DQN — {detail}."
     )
     return lines
