@@ -1,4 +1,4 @@
-"""``saei-eval DIR [--episodes N] [--mode greedy|sample] [--seed S]``
+"""``saei-eval DIR [--episodes N] [--mode greedy|sample] [--seed S] [--max-steps T]``
 
 Loads ``DIR/checkpoint.pt`` (onto the CPU, whatever device trained it) and
 runs the policy without exploration, acting exactly as in training: PSADPG
@@ -6,8 +6,12 @@ emits mu(s) into the same ``saei.SurrogateProbabilityEnv`` it trained
 through, with ``sampling=MODE`` (``greedy``: argmax of mu(s); ``sample``:
 a ~ mu(s)), so the env's action mask is honoured as it was in training; DQN
 acts on the task env, ``greedy`` argmax q(s) and ``sample`` epsilon-greedy
-with the final training epsilon. Prints mean and std of the episode returns
-(true scores on Atari), then writes them to ``DIR/eval_MODE.json``.
+with the final training epsilon. Every episode is cut at ``--max-steps``
+agent steps (default 27000, ALE's 108000-frame cap at frame skip 4): envs
+without a time limit of their own, such as MinAtar's, never end for a policy
+that stalls. Prints mean and std of the episode returns (true scores on
+Atari) and how many episodes were cut, then writes them to
+``DIR/eval_MODE.json``.
 
 Exit status: 0 done; 2 bad input or a result that could not be written (one
 line on stderr; the result is printed first).
@@ -21,6 +25,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 
@@ -29,9 +34,16 @@ from agents.config import ConfigError
 from agents.envs import ActionSpaceError, EnvSpecError, make_task_env
 from agents.loop import make_agent
 
+#: Default episode cap of :func:`evaluate`: ALE's 108000 frames at frame skip 4.
+MAX_EVAL_STEPS = 27_000
+
 
 def evaluate(
-    run_dir: str | Path, episodes: int = 100, mode: str = "greedy", seed: int | None = None
+    run_dir: str | Path,
+    episodes: int = 100,
+    mode: str = "greedy",
+    seed: int | None = None,
+    max_steps: int = MAX_EVAL_STEPS,
 ) -> dict[str, Any]:
     """Evaluate the checkpoint in ``run_dir``; returns mean, std and the returns.
 
@@ -41,10 +53,12 @@ def evaluate(
         mode: ``greedy`` or ``sample``.
         seed: seeds the eval env (episode k uses the stream started at ``seed``)
             and the policy's sampling; default: the training seed + 10000.
+        max_steps: episodes are truncated after this many steps
+            (``gymnasium.wrappers.TimeLimit``); ``cut_episodes`` counts them.
 
     Raises:
         CheckpointError: no readable checkpoint, or one whose contents do not fit.
-        ConfigError: ``episodes``, ``mode`` or ``seed`` out of range.
+        ConfigError: ``episodes``, ``mode``, ``seed`` or ``max_steps`` out of range.
 
     Example:
         >>> evaluate("no/such/run")
@@ -58,6 +72,8 @@ def evaluate(
         raise ConfigError(f"episodes must be >= 1, got {episodes}")
     if seed is not None and not 0 <= seed < 2**32:
         raise ConfigError(f"seed must be in [0, 2**32), got {seed}")
+    if max_steps < 1:
+        raise ConfigError(f"max_steps must be >= 1, got {max_steps}")
     run_dir = Path(run_dir)
     ckpt = load_checkpoint(run_dir / "checkpoint.pt")
     cfg = ckpt["config"]
@@ -68,11 +84,12 @@ def evaluate(
         agent.load_state_dicts([ckpt["agent"]], optimizers=False)
     except (KeyError, RuntimeError, ValueError, TypeError) as exc:
         raise CheckpointError(f"checkpoint {run_dir} does not fit its own config: {exc}") from None
-    env = agent.wrap_env(task_env, sampling=mode)
+    env = agent.wrap_env(gym.wrappers.TimeLimit(task_env, max_steps), sampling=mode)
     seed = cfg.seed + 10_000 if seed is None else seed
     policy = agent.eval_policy(mode, seed=seed)
     returns: list[float] = []
     lengths: list[int] = []
+    cut = 0
     obs, _ = env.reset(seed=seed)
     for _ in range(episodes):
         total, length, done = 0.0, 0, False
@@ -81,6 +98,7 @@ def evaluate(
             total += float(reward)
             length += 1
             done = terminated or truncated
+        cut += int(truncated and not terminated and length == max_steps)
         returns.append(total)
         lengths.append(length)
         obs, _ = env.reset()
@@ -96,6 +114,8 @@ def evaluate(
         "mean_return": float(arr.mean()),
         "std_return": float(arr.std()),
         "mean_length": float(np.mean(lengths)),
+        "max_steps": max_steps,
+        "cut_episodes": cut,
         "returns": returns,
     }
 
@@ -112,9 +132,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--mode", choices=("greedy", "sample"), default="greedy")
     parser.add_argument("--seed", type=int, default=None)
+    parser.add_argument(
+        "--max-steps", type=int, default=MAX_EVAL_STEPS, help="cut episodes at this many steps"
+    )
     args = parser.parse_args(argv)
     try:
-        result = evaluate(args.dir, args.episodes, args.mode, args.seed)
+        result = evaluate(args.dir, args.episodes, args.mode, args.seed, args.max_steps)
     except (CheckpointError, ConfigError, EnvSpecError, ActionSpaceError) as exc:
         print(f"saei-eval: error: {exc}", file=sys.stderr)
         return 2
@@ -122,6 +145,11 @@ def main(argv: list[str] | None = None) -> int:
         f"{result['algo']} {result['env_id']} ({result['trained_steps']} steps), {args.mode}: "
         f"mean return {result['mean_return']:.2f} +- {result['std_return']:.2f} "
         f"over {args.episodes} episodes"
+        + (
+            f" ({result['cut_episodes']} cut at {args.max_steps} steps)"
+            if result["cut_episodes"]
+            else ""
+        )
     )
     path = args.dir / f"eval_{args.mode}.json"
     try:

@@ -262,33 +262,41 @@ def train_sb3(learner: str, game: str, seed: int, args: argparse.Namespace) -> f
 
 
 # --- evaluation -----------------------------------------------------------------
+#: Evaluation episodes are cut here: MinAtar's envs have no time limit, and a
+#: greedy policy that stalls (a Seaquest sub that never dives) never ends.
+EVAL_MAX_STEPS = 5_000
+
+
 def evaluate_run(learner: str, game: str, run: Path, episodes: int) -> dict[str, Any]:
     """Greedy and sampled returns of the final policy, cached per step count."""
     cache = run / "bench_eval.json"
     step = steps_done(run)
+    key = {"step": step, "episodes": episodes, "max_steps": EVAL_MAX_STEPS}
     if cache.is_file():
         cached = json.loads(cache.read_text())
-        if cached.get("step") == step and cached.get("episodes") == episodes:
+        if all(cached.get(k) == v for k, v in key.items()):
             return dict(cached)
-    out: dict[str, Any] = {"step": step, "episodes": episodes}
+    out: dict[str, Any] = dict(key)
     if learner.startswith("sb3"):
         out.update(_evaluate_sb3(learner, game, run, episodes))
     else:
         from agents.evaluate import evaluate
 
         for mode in ("greedy", "sample"):
-            out[mode] = float(evaluate(run, episodes, mode, seed=10_000)["mean_return"])
+            result = evaluate(run, episodes, mode, seed=10_000, max_steps=EVAL_MAX_STEPS)
+            out[mode], out[f"{mode}_cut"] = float(result["mean_return"]), result["cut_episodes"]
     cache.write_text(json.dumps(out) + "\n")
     return out
 
 
 def _evaluate_sb3(learner: str, game: str, run: Path, episodes: int) -> dict[str, float]:
+    import gymnasium as gym
     from stable_baselines3 import DQN, TD3
 
     from agents.envs import make_task_env
     from saei.integrations.sb3 import evaluate_on_task
 
-    task = make_task_env(env_id(game))
+    task = gym.wrappers.TimeLimit(make_task_env(env_id(game)), EVAL_MAX_STEPS)
     out = {}
     if learner == "sb3-dqn":
         model = DQN.load(run / "model.zip", device="cpu")
@@ -403,6 +411,7 @@ def aggregate(args: argparse.Namespace, timings: dict[str, float]) -> None:
                 "greedy": [e["greedy"] for e in evals],
                 "sample": [e["sample"] for e in evals],
                 "eval_steps": sorted({e["step"] for e in evals}),
+                "cut": {m: sum(e.get(f"{m}_cut", 0) for e in evals) for m in ("greedy", "sample")},
             }
             mean, std = np.nanmean(curves, 0), np.nanstd(curves, 0)
             ax.plot(grid, mean, label=f"{LABELS[learner]} ({len(dirs)})")
@@ -480,6 +489,15 @@ def report(
             f"| {fmt(r['drop'])} |"
             + ("" if ev == str(r["budget"]) else f" <!-- evaluated at {ev} -->")
         )
+    cut = [
+        f"{g} {LABELS[lrn]} {m} {n}"
+        for (g, lrn), r in rows.items()
+        for m, n in r["cut"].items()
+        if n
+    ]
+    if cut:
+        out += ["", f"Evaluation episodes cut at {EVAL_MAX_STEPS} steps (the policy stalled, "
+                f"{args.eval_episodes} per seed and mode): " + "; ".join(cut) + "."]  # fmt: skip
     out += ["", *claims(rows, args.full_budget), ""]
     if timings:
         out.append("Wall time of the parts run by the last invocation (2 shared CPU cores):")

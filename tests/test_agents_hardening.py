@@ -147,6 +147,17 @@ def test_damaged_checkpoints_are_one_line_and_left_as_they_are(
 def test_eval_bad_seed_and_episodes(finished_run, capsys):
     _error(capsys, [str(finished_run), "--seed", "-1"], "seed must be in", module=evaluate_cli)
     _error(capsys, [str(finished_run), "--episodes", "0"], "episodes must be", module=evaluate_cli)
+    _error(capsys, [str(finished_run), "--max-steps", "0"], "max_steps must be >= 1, got 0",
+           module=evaluate_cli)  # fmt: skip
+
+
+def test_eval_cuts_episodes_at_max_steps(finished_run, capsys):
+    """An env without a time limit of its own cannot hang the evaluation."""
+    result = evaluate_cli.evaluate(finished_run, episodes=3, max_steps=5)  # CartPole lasts > 5
+    assert (result["max_steps"], result["mean_length"], result["cut_episodes"]) == (5, 5.0, 3)
+    assert evaluate_cli.evaluate(finished_run, episodes=3)["cut_episodes"] == 0
+    assert evaluate_cli.main([str(finished_run), "--episodes", "2", "--max-steps", "3"]) == 0
+    assert "(2 cut at 3 steps)" in capsys.readouterr().out
 
 
 def test_huge_seed_and_replay_are_refused_with_reasons(tmp_path, capsys):
