@@ -274,7 +274,8 @@ def evaluate_run(learner: str, game: str, run: Path, episodes: int) -> dict[str,
     key = {"step": step, "episodes": episodes, "max_steps": EVAL_MAX_STEPS}
     if cache.is_file():
         cached = json.loads(cache.read_text())
-        if all(cached.get(k) == v for k, v in key.items()):
+        # Evaluations cached before the cap existed ran uncapped to the end: kept.
+        if all(cached.get(k, v if k == "max_steps" else None) == v for k, v in key.items()):
             return dict(cached)
     out: dict[str, Any] = dict(key)
     if learner.startswith("sb3"):
