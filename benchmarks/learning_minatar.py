@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import json
 import math
 import os
@@ -180,6 +181,17 @@ def _epsilon(step: int) -> float:
     return float(o["eps_start"] + frac * (o["eps_end"] - o["eps_start"]))
 
 
+def _epsilon_at(progress_remaining: float, frames: int) -> float:
+    """MinAtar's epsilon at the frame SB3's ``progress_remaining`` stands for.
+
+    ``learn()`` runs to ``frames`` (``reset_num_timesteps=False``), so SB3's
+    progress is ``1 - num_timesteps / frames``. SB3's DQN sets its
+    ``exploration_rate`` from ``exploration_schedule`` after every step (a
+    callback setting it is overwritten), so the schedule itself is replaced.
+    """
+    return _epsilon(round((1.0 - progress_remaining) * frames))
+
+
 def train_sb3(learner: str, game: str, seed: int, args: argparse.Namespace) -> float:
     from stable_baselines3 import DQN, TD3
     from stable_baselines3.common.callbacks import BaseCallback
@@ -202,6 +214,8 @@ def train_sb3(learner: str, game: str, seed: int, args: argparse.Namespace) -> f
     else:
         metrics.write_text("step,episode,return,length\n")
         episode, wall = 0, 0.0
+    if learner == "sb3-dqn":  # MinAtar's schedule by frames, whatever the stage
+        model.exploration_schedule = functools.partial(_epsilon_at, frames=args.frames)
     t0 = time.perf_counter()
 
     class Save(BaseCallback):  # type: ignore[misc]
@@ -225,8 +239,6 @@ def train_sb3(learner: str, game: str, seed: int, args: argparse.Namespace) -> f
             state_path.write_text(json.dumps(state))
 
         def _on_step(self) -> bool:
-            if learner == "sb3-dqn":  # MinAtar's schedule by frames, whatever the stage
-                model.exploration_rate = _epsilon(model.num_timesteps)
             for info in self.locals["infos"]:
                 if "episode" in info:
                     self.episode += 1

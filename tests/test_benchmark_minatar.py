@@ -57,3 +57,10 @@ def test_record_timing_appends_one_entry_per_part(tmp_path):
     bench.record_timing(path, "psadpg Breakout", 2.5)
     assert json.loads(path.read_text()) == [{"dqn Breakout": 1.5}, {"psadpg Breakout": 2.5}]
     assert [p.name for p in tmp_path.iterdir()] == ["timings.json"]
+
+
+def test_sb3_dqn_epsilon_follows_minatar_frames_whatever_the_learn_call():
+    assert bench._epsilon_at(1.0, 500_000) == 1.0  # frame 0
+    assert bench._epsilon_at(0.5, 100_000) == pytest.approx(0.55)  # frame 50000
+    assert bench._epsilon_at(0.8, 500_000) == pytest.approx(0.1)  # frame 100000: anneal done
+    assert bench._epsilon_at(0.0, 500_000) == pytest.approx(0.1)
