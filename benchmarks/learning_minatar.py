@@ -107,7 +107,7 @@ def train_ours(learner: str, game: str, seeds: list[int], args: argparse.Namespa
 
 
 # --- SB3 anchors ----------------------------------------------------------------
-def sb3_model(learner: str, game: str, seed: int, frames: int) -> Any:
+def sb3_model(learner: str, game: str, seed: int) -> Any:
     import gymnasium as gym
     import torch
     from stable_baselines3 import DQN, TD3
@@ -158,10 +158,7 @@ def sb3_model(learner: str, game: str, seed: int, frames: int) -> Any:
         return DQN(
             "MlpPolicy",
             task,
-            target_update_interval=o["target_update"],
-            exploration_initial_eps=o["eps_start"],
-            exploration_final_eps=o["eps_end"],
-            exploration_fraction=min(1.0, o["eps_steps"] / frames),
+            target_update_interval=o["target_update"],  # epsilon: train_sb3 sets the schedule
             max_grad_norm=1e10,  # MinAtar does not clip gradients
             **common,
         )
@@ -175,10 +172,10 @@ def sb3_model(learner: str, game: str, seed: int, frames: int) -> Any:
 
 def _epsilon(step: int) -> float:
     from agents.config import minatar_overrides
+    from agents.schedules import LinearSchedule
 
     o = minatar_overrides()
-    frac = min(1.0, step / o["eps_steps"])
-    return float(o["eps_start"] + frac * (o["eps_end"] - o["eps_start"]))
+    return LinearSchedule(o["eps_start"], o["eps_end"], o["eps_steps"])(step)
 
 
 def _epsilon_at(progress_remaining: float, frames: int) -> float:
@@ -202,7 +199,7 @@ def train_sb3(learner: str, game: str, seed: int, args: argparse.Namespace) -> f
     run.mkdir(parents=True, exist_ok=True)
     cls = DQN if learner == "sb3-dqn" else TD3
     state_path = run / "state.json"
-    model = sb3_model(learner, game, seed, args.frames)
+    model = sb3_model(learner, game, seed)
     metrics = run / "metrics.csv"
     if (run / "model.zip").is_file() and state_path.is_file():
         state = json.loads(state_path.read_text())
