@@ -10,6 +10,7 @@ including the byte length of ``metrics.csv`` when it was written.
 from __future__ import annotations
 
 import dataclasses
+import importlib.metadata
 import io
 import os
 import pickle
@@ -25,6 +26,13 @@ from agents.config import CONFIGS, CommonConfig
 CHECKPOINT_FORMAT = "saei-agents-checkpoint-v2"
 #: What every checkpoint must hold; anything missing means a damaged file.
 REQUIRED_KEYS = ("format", "algo", "config", "agent", "buffer", "writer", "env", "obs", "loop")
+#: versions() key -> distribution name, beyond python, torch and numpy.
+VERSIONED_DISTRIBUTIONS = {
+    "gymnasium": "gymnasium",
+    "saei": "saei",
+    "ale_py": "ale-py",
+    "minatar": "minatar",
+}
 
 
 class CheckpointError(ValueError):
@@ -32,18 +40,19 @@ class CheckpointError(ValueError):
 
 
 def versions() -> dict[str, str]:
-    """Versions of the packages a result depends on.
+    """Versions of the packages a result depends on (those installed).
+
+    Read from the installed distributions: MinAtar has no ``__version__``.
 
     Example:
         >>> {"python", "torch", "numpy", "gymnasium"} <= set(versions())
         True
     """
     out = {"python": platform.python_version(), "torch": torch.__version__, "numpy": np.__version__}
-    for name in ("gymnasium", "saei", "ale_py", "minatar"):
+    for key, dist in VERSIONED_DISTRIBUTIONS.items():
         try:
-            mod = __import__(name)
-            out[name] = str(getattr(mod, "__version__", "unknown"))
-        except ImportError:
+            out[key] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
             pass
     return out
 

@@ -301,6 +301,8 @@ class Trainer:
             raise
         self.claims.clear()
         self._stop: int | None = None
+        self._past_segments: list[dict[str, Any]] = []  # of a resumed run, from its checkpoint
+        self._segment_start = (0, 0.0)  # (step, wall time) where this invocation began
 
     def _build(self, cfg: CommonConfig | None, seeds: Sequence[int] | None, resume: bool) -> None:
         self.ckpts: list[dict[str, Any]] | None = None
@@ -390,6 +392,7 @@ class Trainer:
                             "step": step,
                             "wall_time": wall,
                             "updates": updates,
+                            "segments": self._segments(step, wall),
                             "progress": dataclasses.asdict(progress[k]),
                             "metrics_bytes": logs[k].sync(),
                         },
@@ -398,6 +401,21 @@ class Trainer:
             )
         for out, blob in zip(self.outs, blobs, strict=True):
             atomic_write_bytes(out / "checkpoint.pt", blob)
+
+    def _segments(self, step: int, wall: float) -> list[dict[str, Any]]:
+        """The run's invocations so far, this one included if it stepped: steps, time, settings."""
+        from_step, from_wall = self._segment_start
+        if step == from_step:
+            return list(self._past_segments)
+        this = {
+            "from_step": from_step,
+            "to_step": step,
+            "wall_time_s": wall - from_wall,
+            "device": str(self.device),
+            "compile": self.compile,
+            "seeds_in_batch": len(self.seeds),
+        }
+        return [*self._past_segments, this]
 
     def _on_signal(self, signum: int, frame: Any) -> None:
         if self._stop is None:  # the first signal is the one reported
@@ -418,6 +436,11 @@ class Trainer:
             return 0, obs, [SeedProgress() for _ in self.seeds], logs, 0.0, 0
         ckpts = self.ckpts
         loop = ckpts[0]["loop"]
+        # Checkpoints from before segments were recorded: one segment, settings unknown.
+        self._past_segments = list(
+            loop.get("segments")
+            or [{"from_step": 0, "to_step": int(loop["step"]), "wall_time_s": loop["wall_time"]}]
+        )
         try:
             self.agent.load_state_dicts([ck["agent"] for ck in ckpts])
             for k, ck in enumerate(ckpts):
@@ -464,6 +487,7 @@ class Trainer:
         cfg, agent, replay = self.cfg, self.agent, self.replay
         torch.set_num_threads(cfg.torch_threads)
         step, obs, progress, logs, wall, updates = self._start()
+        self._segment_start = (step, wall)
         eps_schedule = LinearSchedule(cfg.eps_start, cfg.eps_end, cfg.eps_steps)
         handlers = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         pbar = self._progress_bar(step)
@@ -573,6 +597,9 @@ class Trainer:
             "seeds_in_batch": len(self.seeds),
             "device": str(self.device),
             "compile": self.compile,
+            # one entry per invocation (a resumed run has several); device and
+            # compile above are the last one's
+            "segments": self._segments(step, wall),
             "config": dataclasses.asdict(cfg),
             "versions": versions(),
         }

@@ -1,5 +1,6 @@
 """MinAtar: env ids and layout, the preset, RMSProp, ICL (agents and SB3), a smoke training."""
 
+import importlib.metadata
 import json
 import pickle
 
@@ -213,6 +214,8 @@ def test_minatar_smoke_training_both_algorithms_and_resume(tmp_path):
             summary = json.loads((run / "summary.json").read_text())
             assert summary["total_steps"] == 300 and summary["episodes"] > 0
             assert summary["config"]["optimizer"] == "rmsprop"
+            # MinAtar has no __version__: read from its installed distribution
+            assert summary["versions"]["minatar"] == importlib.metadata.version("minatar")
         resumed = [tmp_path / f"{algo}-MinAtar-Breakout-v1-seed{s}" for s in (0, 1)]
         trainer = Trainer(algo, None, resumed, resume=True, progress=False)
         trainer.cfg.total_steps = 400

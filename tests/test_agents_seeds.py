@@ -1,6 +1,7 @@
 """K seeds in one process: independence from the seed trained alone, resume, devices, logging."""
 
 import csv
+import dataclasses
 import json
 import signal
 from pathlib import Path
@@ -10,7 +11,7 @@ import pytest
 import torch
 
 from agents import train as train_cli
-from agents.checkpoint import load_checkpoint
+from agents.checkpoint import encode, load_checkpoint
 from agents.config import make_config
 from agents.loop import DeviceError, Interrupted, Trainer, resolve_device
 
@@ -82,6 +83,16 @@ def test_an_interrupted_batch_resumes_bit_for_bit(tmp_path, algo):
     assert [s["seed"] for s in summaries] == [0, 1]
     for a, b in zip(out, ref, strict=True):
         assert _rows(a) == _rows(b)
+    # one segment per invocation, contiguous, their times adding up to the run's
+    first, second = summaries[0]["segments"]
+    assert (first["from_step"], first["to_step"]) == (0, info.value.step)
+    assert (second["from_step"], second["to_step"]) == (info.value.step, FAST["total_steps"])
+    assert {first["compile"], second["compile"]} == {"none"} and second["seeds_in_batch"] == 2
+    total = first["wall_time_s"] + second["wall_time_s"]
+    assert total == pytest.approx(summaries[0]["wall_time_s"])
+    again = Trainer(algo, None, out, resume=True, progress=False).run()  # finished: no new segment
+    spans = [(seg["from_step"], seg["to_step"]) for seg in again[0]["segments"]]
+    assert spans == [(0, info.value.step), (info.value.step, FAST["total_steps"])]
 
 
 def test_checkpoints_of_a_batch_are_one_per_seed_and_load_alone(tmp_path):
@@ -180,3 +191,16 @@ def test_compiled_rmsprop_steps_train_psadpg_like_the_eager_ones(tmp_path):
         a = np.array([float(r[column]) for r in eager if r[column]])
         b = np.array([float(r[column]) for r in compiled if r[column]])
         assert len(a) > 0 and np.allclose(a, b, rtol=1e-4, atol=1e-6), np.abs(a - b).max()
+
+
+def test_a_checkpoint_from_before_segments_resumes_as_one_segment_of_unknown_settings(tmp_path):
+    out = tmp_path / "run"
+    _train("dqn", [out], [0], total_steps=400)
+    ckpt = load_checkpoint(out / "checkpoint.pt")
+    del ckpt["loop"]["segments"]
+    ckpt["config"] = dataclasses.asdict(ckpt["config"])
+    (out / "checkpoint.pt").write_bytes(encode(ckpt))
+    summary = Trainer("dqn", None, [out], resume=True, total_steps=800, progress=False).run()[0]
+    old, new = summary["segments"]
+    assert old == {"from_step": 0, "to_step": 400, "wall_time_s": ckpt["loop"]["wall_time"]}
+    assert (new["from_step"], new["to_step"], new["compile"]) == (400, 800, "none")
