@@ -24,7 +24,14 @@ with the stability measures and the two claims is printed, the numbers go to
 printed and kept in ``OUT/timings.json``. Our learners train with
 ``saei-train --compile optimizer`` (``--compile``).
 
-    python benchmarks/learning_minatar.py --frames 500000            # everything
+Each invocation first prints its plan: the parts and the hours they need at
+the rates measured here (:data:`SECONDS_PER_100K`). ``--jobs N`` runs N parts
+at once, each its own process with one torch thread (one per core), longest
+first, their output in ``OUT/logs/``. Ctrl-C or SIGTERM stops the benchmark
+with every ``saei-train`` checkpoint saved; an SB3 part restarts from its last
+checkpoint, at most ``--checkpoint-every`` frames back.
+
+    python benchmarks/learning_minatar.py --frames 500000 --jobs 2   # everything, 2 cores
     python benchmarks/learning_minatar.py --games Breakout --learners psadpg dqn --frames 20000
     python benchmarks/learning_minatar.py --report-only --learners psadpg dqn \
         --figure docs/minatar.png                                    # aggregate what exists
@@ -34,10 +41,13 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
+import fcntl
 import functools
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -85,6 +95,118 @@ def steps_done(run: Path) -> int:
     return int(json.loads(path.read_text()).get("total_steps", 0))
 
 
+# --- the plan -------------------------------------------------------------------
+#: Wall seconds per 100000 frames of one part, measured here with two parts on
+#: the two cores (docs/minatar.md): the plan's estimate, and the order in which
+#: ``--jobs`` starts parts (longest first).
+SECONDS_PER_100K = {
+    "psadpg": 1750,
+    "dqn": 1150,
+    "psadpg-icl": 1100,
+    "sb3-dqn": 1170,
+    "sb3-td3": 2230,
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Part:
+    """One process of the benchmark: a learner's seeds on one game (SB3: one seed)."""
+
+    learner: str
+    game: str
+    seeds: tuple[int, ...]
+
+    def name(self) -> str:
+        seeds = f"{len(self.seeds)} seeds" if len(self.seeds) > 1 else f"seed {self.seeds[0]}"
+        return f"{self.learner} {self.game} {seeds}"
+
+
+def plan(args: argparse.Namespace) -> list[Part]:
+    """The parts the games, learners and seeds asked for make (SB3 only on SB3_GAMES)."""
+    parts = []
+    for game in args.games:
+        for learner in args.learners:
+            if learner.startswith("sb3") and game not in SB3_GAMES:
+                continue
+            seeds = tuple(args.seeds or range(SEEDS[learner]))
+            if learner.startswith("sb3"):  # SB3 trains one seed per process
+                parts += [Part(learner, game, (s,)) for s in seeds]
+            else:
+                parts.append(Part(learner, game, seeds))
+    return parts
+
+
+def remaining_seconds(part: Part, args: argparse.Namespace) -> float:
+    """Estimated wall time to take ``part`` from its finished stage to ``--frames``."""
+    done = min(steps_done(d) for d in run_dirs(args.out, part.learner, part.game, [*part.seeds]))
+    frames: int = args.frames
+    return max(frames - done, 0) / 100_000 * SECONDS_PER_100K[part.learner]
+
+
+def run_part(part: Part, args: argparse.Namespace) -> float | None:
+    """Train ``part`` to ``--frames`` and evaluate it; its wall time (None: was done)."""
+    start = time.perf_counter()
+    if part.learner.startswith("sb3"):
+        trained = train_sb3(part.learner, part.game, part.seeds[0], args)
+    else:
+        trained = train_ours(part.learner, part.game, [*part.seeds], args)
+    for d in run_dirs(args.out, part.learner, part.game, [*part.seeds]):
+        evaluate_run(part.learner, part.game, d, args.eval_episodes)
+    if not trained:
+        return None
+    seconds = time.perf_counter() - start
+    key = f"{part.name()} to {args.frames} frames (+ eval)"
+    print(f"[time] {key}: {seconds:.0f} s", flush=True)
+    record_timing(args.out / "timings.json", key, seconds)
+    return seconds
+
+
+def run_parallel(parts: list[Part], args: argparse.Namespace) -> list[Part]:
+    """Run ``parts`` as ``--jobs`` child invocations at a time, longest first; the failed ones.
+
+    Each child is this script on one part (``--no-report``), its output in
+    ``OUT/logs/``. On Ctrl-C or SIGTERM every running child gets SIGINT and is
+    waited for (our learners save their checkpoints; an SB3 part keeps its last
+    one, at most ``--checkpoint-every`` frames back).
+    """
+    logs = args.out / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    pending = sorted(parts, key=lambda p: -remaining_seconds(p, args))
+    running: dict[Part, subprocess.Popen[bytes]] = {}
+    failed = []
+    try:
+        while pending or running:
+            while pending and len(running) < args.jobs:
+                part = pending.pop(0)
+                log = logs / f"{part.learner}-{part.game}-seeds{'-'.join(map(str, part.seeds))}.log"
+                argv = [sys.executable, str(Path(__file__).resolve()), "--no-report"]
+                argv += ["--games", part.game, "--learners", part.learner]
+                argv += ["--seeds", *map(str, part.seeds), "--frames", str(args.frames)]
+                argv += ["--checkpoint-every", str(args.checkpoint_every)]
+                argv += ["--eval-episodes", str(args.eval_episodes), "--compile", args.compile]
+                argv += ["--out", str(args.out)]
+                with open(log, "ab") as fh:
+                    running[part] = subprocess.Popen(argv, stdout=fh, stderr=subprocess.STDOUT)
+                print(f"[start] {part.name()} -> {log}", flush=True)
+            time.sleep(1.0)
+            for part, proc in list(running.items()):
+                if (rc := proc.poll()) is not None:
+                    del running[part]
+                    print(
+                        f"[{'done' if rc == 0 else f'failed, exit {rc}'}] {part.name()}", flush=True
+                    )
+                    if rc != 0:
+                        failed.append(part)
+    except KeyboardInterrupt:
+        wait_out(list(running.values()))
+        raise
+    return failed
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt  # SIGTERM ends a benchmark the way Ctrl-C does
+
+
 # --- our learners ---------------------------------------------------------------
 def train_ours(learner: str, game: str, seeds: list[int], args: argparse.Namespace) -> float:
     dirs = run_dirs(args.out, learner, game, seeds)
@@ -102,8 +224,38 @@ def train_ours(learner: str, game: str, seeds: list[int], args: argparse.Namespa
             argv += ["--store", "interpolated"]
     print("$", " ".join(argv[1:]), flush=True)
     start = time.perf_counter()
-    subprocess.run(argv, check=True)
+    if (rc := run_to_end(argv)) != 0:
+        raise subprocess.CalledProcessError(rc, argv)
     return time.perf_counter() - start
+
+
+def run_to_end(argv: list[str], **popen: Any) -> int:
+    """Run ``argv`` to its end; its exit status.
+
+    On Ctrl-C or SIGTERM here the child gets SIGINT and is waited for, so that
+    ``saei-train`` saves its checkpoints (``subprocess.run`` would kill it
+    0.25 s later, mid-save), then the interrupt goes on.
+    """
+    proc = subprocess.Popen(argv, **popen)
+    try:
+        return proc.wait()
+    except KeyboardInterrupt:
+        wait_out([proc])
+        raise
+
+
+def wait_out(procs: list[subprocess.Popen[bytes]]) -> None:
+    """Send ``procs`` SIGINT and wait for them to save and exit, deaf to further interrupts.
+
+    ``saei-train`` reports the first of several signals, so a SIGINT they also
+    got from the terminal does no harm.
+    """
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+    for proc in procs:
+        proc.send_signal(signal.SIGINT)
+    for proc in procs:
+        proc.wait()
 
 
 # --- SB3 anchors ----------------------------------------------------------------
@@ -518,10 +670,12 @@ def report(
 def record_timing(path: Path, part: str, seconds: float) -> None:
     """Append ``{part: seconds}`` to the JSON list at ``path``, replaced atomically
     (several invocations may share one ``--out``)."""
-    old = json.loads(path.read_text()) if path.is_file() else []
-    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps([*old, {part: seconds}], indent=1) + "\n")
-    os.replace(tmp, path)
+    with open(path.with_name(f"{path.name}.lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # parallel parts: one read-append-replace at a time
+        old = json.loads(path.read_text()) if path.is_file() else []
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps([*old, {part: seconds}], indent=1) + "\n")
+        os.replace(tmp, path)
 
 
 def main() -> None:
@@ -542,29 +696,47 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("runs/minatar"))
     parser.add_argument("--figure", type=Path, help="learning curves (default OUT/minatar.png)")
     parser.add_argument("--report-only", action="store_true")
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="parts run at once, each its own process (one per core; default 1)",
+    )
+    parser.add_argument("--no-report", action="store_true", help="train and evaluate only")
     args = parser.parse_args()
+    if args.jobs < 1:
+        parser.error(f"--jobs must be at least 1, got {args.jobs}")
     args.out.mkdir(parents=True, exist_ok=True)
     args.figure = args.figure or args.out / "minatar.png"
+    signal.signal(signal.SIGTERM, _interrupt)
+    import torch
+
+    torch.set_num_threads(1)  # as saei-train's torch_threads: parts share the cores
     timings: dict[str, float] = {}
+    failed: list[Part] = []
+    parts = plan(args)
+    hours = sum(remaining_seconds(p, args) for p in parts) / 3600
+    print(
+        f"[plan] {len(parts)} parts to {args.frames} frames: about {hours:.1f} h of one "
+        f"core at the measured rates, {hours / args.jobs:.1f} h with --jobs {args.jobs}",
+        flush=True,
+    )
     if not args.report_only:
-        for game in args.games:
-            for learner in args.learners:
-                if learner.startswith("sb3") and game not in SB3_GAMES:
-                    continue
-                seeds = args.seeds or list(range(SEEDS[learner]))
-                start = time.perf_counter()
-                if learner.startswith("sb3"):
-                    for s in seeds:
-                        train_sb3(learner, game, s, args)
-                else:
-                    train_ours(learner, game, seeds, args)
-                for d in run_dirs(args.out, learner, game, seeds):
-                    evaluate_run(learner, game, d, args.eval_episodes)
-                key = f"{learner} {game} {len(seeds)} seeds to {args.frames} frames (+ eval)"
-                timings[key] = time.perf_counter() - start
-                print(f"[time] {key}: {timings[key]:.0f} s", flush=True)
-                record_timing(args.out / "timings.json", key, timings[key])
-    aggregate(args, timings)
+        if args.jobs > 1:
+            path = args.out / "timings.json"
+            before = len(json.loads(path.read_text())) if path.is_file() else 0
+            failed = run_parallel(parts, args)
+            for entry in json.loads(path.read_text())[before:] if path.is_file() else []:
+                timings.update(entry)  # what the children recorded
+        else:
+            for part in parts:
+                if (seconds := run_part(part, args)) is not None:
+                    timings[f"{part.name()} to {args.frames} frames (+ eval)"] = seconds
+    if not args.no_report:
+        aggregate(args, timings)
+    if failed:
+        names = ", ".join(p.name() for p in failed)
+        sys.exit(f"failed parts: {names} (their output: {args.out / 'logs'})")
 
 
 if __name__ == "__main__":

@@ -2,6 +2,7 @@
 
 import importlib.util
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +12,7 @@ _PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "learning_minatar.p
 _SPEC = importlib.util.spec_from_file_location("learning_minatar", _PATH)
 assert _SPEC is not None and _SPEC.loader is not None
 bench = importlib.util.module_from_spec(_SPEC)
+sys.modules[_SPEC.name] = bench  # dataclasses look their module up there
 _SPEC.loader.exec_module(bench)
 
 
@@ -56,7 +58,26 @@ def test_record_timing_appends_one_entry_per_part(tmp_path):
     bench.record_timing(path, "dqn Breakout", 1.5)
     bench.record_timing(path, "psadpg Breakout", 2.5)
     assert json.loads(path.read_text()) == [{"dqn Breakout": 1.5}, {"psadpg Breakout": 2.5}]
-    assert [p.name for p in tmp_path.iterdir()] == ["timings.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["timings.json", "timings.json.lock"]
+
+
+def _record_many(path, worker):
+    for k in range(25):
+        bench.record_timing(path, f"part {worker}.{k}", float(k))
+
+
+def test_record_timing_from_parallel_parts_loses_no_entry(tmp_path):
+    import multiprocessing
+
+    path = tmp_path / "timings.json"
+    ctx = multiprocessing.get_context("fork")
+    workers = [ctx.Process(target=_record_many, args=(path, w)) for w in range(4)]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join()
+    keys = {k for entry in json.loads(path.read_text()) for k in entry}
+    assert keys == {f"part {w}.{k}" for w in range(4) for k in range(25)}
 
 
 def test_sb3_dqn_epsilon_follows_minatar_frames_whatever_the_learn_call():
@@ -64,3 +85,118 @@ def test_sb3_dqn_epsilon_follows_minatar_frames_whatever_the_learn_call():
     assert bench._epsilon_at(0.5, 100_000) == pytest.approx(0.55)  # frame 50000
     assert bench._epsilon_at(0.8, 500_000) == pytest.approx(0.1)  # frame 100000: anneal done
     assert bench._epsilon_at(0.0, 500_000) == pytest.approx(0.1)
+
+
+def _args(tmp_path, *argv):
+    import argparse
+
+    ns = argparse.Namespace(games=list(bench.GAMES), learners=list(bench.LEARNERS), seeds=None)
+    ns.out, ns.frames = tmp_path, 500_000
+    for key, value in zip(argv[::2], argv[1::2], strict=True):
+        setattr(ns, key, value)
+    return ns
+
+
+def test_the_plan_batches_our_seeds_and_runs_sb3_one_seed_per_process_on_its_games(tmp_path):
+    parts = bench.plan(_args(tmp_path))
+    assert bench.Part("psadpg", "Freeway", (0, 1, 2, 3, 4)) in parts
+    assert bench.Part("psadpg-icl", "Seaquest", (0, 1, 2)) in parts
+    sb3 = [p for p in parts if p.learner.startswith("sb3")]
+    assert {p.game for p in sb3} == set(bench.SB3_GAMES) and len(sb3) == 2 * 2 * 3
+    assert {p.seeds for p in sb3} == {(0,), (1,), (2,)}
+    assert len(parts) == 5 * 3 + len(sb3)
+    two = bench.plan(_args(tmp_path, "games", ["Asterix"], "learners", ["dqn", "sb3-td3"]))
+    assert two == [bench.Part("dqn", "Asterix", (0, 1, 2, 3, 4))]  # SB3 anchors skip Asterix
+    assert two[0].name() == "dqn Asterix 5 seeds"
+    assert bench.Part("sb3-dqn", "Breakout", (2,)).name() == "sb3-dqn Breakout seed 2"
+
+
+def test_the_estimate_counts_from_the_least_advanced_finished_seed(tmp_path):
+    args = _args(tmp_path)
+    part = bench.Part("dqn", "Breakout", (0, 1))
+    per_100k = bench.SECONDS_PER_100K["dqn"]
+    assert bench.remaining_seconds(part, args) == pytest.approx(5 * per_100k)
+    for seed, steps in ((0, 300_000), (1, 200_000)):
+        (run,) = bench.run_dirs(tmp_path, "dqn", "Breakout", [seed])
+        run.mkdir(parents=True)
+        (run / "summary.json").write_text(json.dumps({"total_steps": steps}))
+    assert bench.remaining_seconds(part, args) == pytest.approx(3 * per_100k)
+    args.frames = 100_000
+    assert bench.remaining_seconds(part, args) == 0.0
+
+
+_SAVING_CHILD = """
+import signal, sys, time
+def save(*_):
+    time.sleep(1.0)  # a checkpoint takes a while to write
+    open(sys.argv[1], "w").write("saved")
+    sys.exit(130)
+signal.signal(signal.SIGINT, save)
+open(sys.argv[2], "w").write("started")
+time.sleep(60)
+"""
+
+_DRIVER = """
+import importlib.util, signal, sys
+spec = importlib.util.spec_from_file_location("bench", sys.argv[1])
+bench = importlib.util.module_from_spec(spec)
+sys.modules["bench"] = bench
+spec.loader.exec_module(bench)
+signal.signal(signal.SIGTERM, bench._interrupt)
+try:
+    bench.run_to_end([sys.executable, "-c", sys.argv[2], sys.argv[3], sys.argv[4]])
+except KeyboardInterrupt:
+    sys.exit(7)
+"""
+
+
+@pytest.mark.slow
+def test_sigterm_to_the_benchmark_lets_the_training_child_save_before_it_ends(tmp_path):
+    import subprocess
+    import time
+
+    saved, started = tmp_path / "saved", tmp_path / "started"
+    argv = [sys.executable, "-c", _DRIVER, str(_PATH), _SAVING_CHILD, str(saved), str(started)]
+    driver = subprocess.Popen(argv)
+    deadline = time.monotonic() + 60
+    while not started.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    driver.terminate()
+    assert driver.wait(timeout=60) == 7  # the interrupt went on, after the child
+    assert saved.read_text() == "saved"  # subprocess.run would have killed it after 0.25 s
+
+
+@pytest.mark.slow
+def test_jobs_runs_parts_in_parallel_child_processes_and_reports_them(tmp_path):
+    import subprocess
+
+    pytest.importorskip("minatar")
+    out = tmp_path / "bench"
+    argv = [sys.executable, str(_PATH), "--games", "Breakout", "--learners", "psadpg", "dqn"]
+    argv += ["--seeds", "0", "--frames", "200", "--eval-episodes", "1", "--jobs", "2"]
+    argv += ["--out", str(out), "--compile", "none"]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "[plan] 2 parts to 200 frames" in done.stdout
+    assert "[done] psadpg Breakout seed 0" in done.stdout
+    assert "[done] dqn Breakout seed 0" in done.stdout
+    logs = sorted(p.name for p in (out / "logs").iterdir())
+    assert logs == ["dqn-Breakout-seeds0.log", "psadpg-Breakout-seeds0.log"]
+    timings = json.loads((out / "timings.json").read_text())
+    assert sorted(k for entry in timings for k in entry) == [
+        "dqn Breakout seed 0 to 200 frames (+ eval)",
+        "psadpg Breakout seed 0 to 200 frames (+ eval)",
+    ]
+    assert "- dqn Breakout seed 0 to 200 frames (+ eval):" in done.stdout  # in the report
+    assert (out / "minatar.png").is_file() and (out / "results-minatar.json").is_file()
+    again = subprocess.run(argv, capture_output=True, text=True, timeout=600)
+    assert "[plan] 2 parts to 200 frames: about 0.0 h" in again.stdout  # nothing left to do
+    assert len(json.loads((out / "timings.json").read_text())) == 2  # no timing for no work
+
+
+def test_jobs_below_one_is_refused(tmp_path):
+    import subprocess
+
+    argv = [sys.executable, str(_PATH), "--jobs", "0", "--out", str(tmp_path)]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "--jobs must be at least 1, got 0" in done.stderr
