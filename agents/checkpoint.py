@@ -10,6 +10,7 @@ including the byte length of ``metrics.csv`` when it was written.
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import importlib.metadata
 import io
 import os
@@ -26,7 +27,7 @@ from agents.config import CONFIGS, CommonConfig
 CHECKPOINT_FORMAT = "saei-agents-checkpoint-v2"
 #: What every checkpoint must hold; anything missing means a damaged file.
 REQUIRED_KEYS = ("format", "algo", "config", "agent", "buffer", "writer", "env", "obs", "loop")
-#: versions() key -> distribution name, beyond python, torch and numpy.
+#: versions(): module -> its distribution, beyond python, torch and numpy.
 VERSIONED_DISTRIBUTIONS = {
     "gymnasium": "gymnasium",
     "saei": "saei",
@@ -42,18 +43,24 @@ class CheckpointError(ValueError):
 def versions() -> dict[str, str]:
     """Versions of the packages a result depends on (those installed).
 
-    Read from the installed distributions: MinAtar has no ``__version__``.
+    A module's own ``__version__`` where it has one (the code that ran, an
+    editable checkout included), else its installed distribution's: MinAtar
+    has no ``__version__``.
 
     Example:
         >>> {"python", "torch", "numpy", "gymnasium"} <= set(versions())
         True
     """
     out = {"python": platform.python_version(), "torch": torch.__version__, "numpy": np.__version__}
-    for key, dist in VERSIONED_DISTRIBUTIONS.items():
+    for module, dist in VERSIONED_DISTRIBUTIONS.items():
         try:
-            out[key] = importlib.metadata.version(dist)
+            mod = importlib.import_module(module)
+        except ImportError:
+            continue
+        try:
+            out[module] = str(getattr(mod, "__version__", None) or importlib.metadata.version(dist))
         except importlib.metadata.PackageNotFoundError:
-            pass
+            out[module] = "unknown"
     return out
 
 

@@ -301,7 +301,7 @@ class Trainer:
             raise
         self.claims.clear()
         self._stop: int | None = None
-        self._past_segments: list[dict[str, Any]] = []  # of a resumed run, from its checkpoint
+        self._past_segments: list[list[dict[str, Any]]] = [[] for _ in self.outs]  # per seed
         self._segment_start = (0, 0.0)  # (step, wall time) where this invocation began
 
     def _build(self, cfg: CommonConfig | None, seeds: Sequence[int] | None, resume: bool) -> None:
@@ -392,7 +392,7 @@ class Trainer:
                             "step": step,
                             "wall_time": wall,
                             "updates": updates,
-                            "segments": self._segments(step, wall),
+                            "segments": self._segments(k, step, wall),
                             "progress": dataclasses.asdict(progress[k]),
                             "metrics_bytes": logs[k].sync(),
                         },
@@ -402,11 +402,11 @@ class Trainer:
         for out, blob in zip(self.outs, blobs, strict=True):
             atomic_write_bytes(out / "checkpoint.pt", blob)
 
-    def _segments(self, step: int, wall: float) -> list[dict[str, Any]]:
-        """The run's invocations so far, this one included if it stepped: steps, time, settings."""
+    def _segments(self, k: int, step: int, wall: float) -> list[dict[str, Any]]:
+        """Seed k's invocations so far, this one included if it stepped: steps, time, settings."""
         from_step, from_wall = self._segment_start
         if step == from_step:
-            return list(self._past_segments)
+            return list(self._past_segments[k])
         this = {
             "from_step": from_step,
             "to_step": step,
@@ -415,7 +415,7 @@ class Trainer:
             "compile": self.compile,
             "seeds_in_batch": len(self.seeds),
         }
-        return [*self._past_segments, this]
+        return [*self._past_segments[k], this]
 
     def _on_signal(self, signum: int, frame: Any) -> None:
         if self._stop is None:  # the first signal is the one reported
@@ -437,10 +437,15 @@ class Trainer:
         ckpts = self.ckpts
         loop = ckpts[0]["loop"]
         # Checkpoints from before segments were recorded: one segment, settings unknown.
-        self._past_segments = list(
-            loop.get("segments")
-            or [{"from_step": 0, "to_step": int(loop["step"]), "wall_time_s": loop["wall_time"]}]
-        )
+        self._past_segments = [
+            list(
+                ck["loop"].get("segments")
+                or [
+                    {"from_step": 0, "to_step": int(loop["step"]), "wall_time_s": loop["wall_time"]}
+                ]
+            )
+            for ck in ckpts
+        ]
         try:
             self.agent.load_state_dicts([ck["agent"] for ck in ckpts])
             for k, ck in enumerate(ckpts):
@@ -527,6 +532,7 @@ class Trainer:
                     self._save(step, obs, progress, logs, wall + time.perf_counter() - t0, updates)
                 if self._stop is not None and step < cfg.total_steps:
                     raise Interrupted(self._stop, step, [o / "checkpoint.pt" for o in self.outs])
+            wall += time.perf_counter() - t0  # training only: closing the logs draws plots
         finally:
             for s, h in handlers.items():
                 signal.signal(s, h)
@@ -535,7 +541,6 @@ class Trainer:
             for log in logs:
                 log.close()
             self.claims.release()
-        wall += time.perf_counter() - t0
         return [self._summary(k, step, progress[k], wall, updates) for k in range(len(self.seeds))]
 
     def _log_episodes(
@@ -599,7 +604,7 @@ class Trainer:
             "compile": self.compile,
             # one entry per invocation (a resumed run has several); device and
             # compile above are the last one's
-            "segments": self._segments(step, wall),
+            "segments": self._segments(k, step, wall),
             "config": dataclasses.asdict(cfg),
             "versions": versions(),
         }

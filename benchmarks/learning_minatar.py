@@ -96,9 +96,10 @@ def steps_done(run: Path) -> int:
 
 
 # --- the plan -------------------------------------------------------------------
-#: Wall seconds per 100000 frames of one part, measured here with two parts on
-#: the two cores (docs/minatar.md): the plan's estimate, and the order in which
-#: ``--jobs`` starts parts (longest first).
+#: Wall seconds per 100000 frames of one part (its default seeds; SB3: one
+#: seed), measured here with two parts on the two cores (docs/minatar.md,
+#: "Budget"): the plan's estimate, and the order in which ``--jobs`` starts
+#: parts (longest first).
 SECONDS_PER_100K = {
     "psadpg": 1750,
     "dqn": 1150,
@@ -137,10 +138,16 @@ def plan(args: argparse.Namespace) -> list[Part]:
 
 
 def remaining_seconds(part: Part, args: argparse.Namespace) -> float:
-    """Estimated wall time to take ``part`` from its finished stage to ``--frames``."""
-    done = min(steps_done(d) for d in run_dirs(args.out, part.learner, part.game, [*part.seeds]))
+    """Estimated wall time to take ``part`` from where its runs stand to ``--frames``.
+
+    From the least advanced seed (its last logged episode or checkpoint), at
+    :data:`SECONDS_PER_100K` scaled linearly with the seeds in the part (an
+    upper bound: batched seeds share the per-step overhead).
+    """
+    done = min(reached(d) for d in run_dirs(args.out, part.learner, part.game, [*part.seeds]))
     frames: int = args.frames
-    return max(frames - done, 0) / 100_000 * SECONDS_PER_100K[part.learner]
+    scale = len(part.seeds) / (1 if part.learner.startswith("sb3") else SEEDS[part.learner])
+    return max(frames - done, 0) / 100_000 * SECONDS_PER_100K[part.learner] * scale
 
 
 def run_part(part: Part, args: argparse.Namespace) -> float | None:
@@ -349,6 +356,11 @@ def train_sb3(learner: str, game: str, seed: int, args: argparse.Namespace) -> f
     if steps_done(run) >= args.frames:
         return 0.0
     run.mkdir(parents=True, exist_ok=True)
+    lock = open(run / ".sb3.lock", "w")  # noqa: SIM115 - held until this process ends
+    try:  # released by the kernel whenever this process ends, SIGKILL included
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        sys.exit(f"{run} is in use by another run of this benchmark")
     cls = DQN if learner == "sb3-dqn" else TD3
     state_path = run / "state.json"
     model = sb3_model(learner, game, seed)
@@ -356,6 +368,11 @@ def train_sb3(learner: str, game: str, seed: int, args: argparse.Namespace) -> f
     if (run / "model.zip").is_file() and state_path.is_file():
         state = json.loads(state_path.read_text())
         model = cls.load(run / "model.zip", env=model.get_env(), device="cpu")
+        if model.num_timesteps != state["step"]:  # killed (SIGKILL) between the two writes
+            sys.exit(
+                f"{run}: model.zip is at step {model.num_timesteps}, state.json at "
+                f"{state['step']}; the checkpoint is torn: remove {run} to start it over"
+            )
         model.load_replay_buffer(run / "replay.pkl")
         with open(metrics, "r+b") as fh:  # rows after the checkpoint are recomputed
             fh.truncate(state["metrics_bytes"])
@@ -374,18 +391,27 @@ def train_sb3(learner: str, game: str, seed: int, args: argparse.Namespace) -> f
             self.fh = open(metrics, "a")  # noqa: SIM115
 
         def save(self) -> None:
-            self.fh.flush()
-            for name, fn in (("model.zip", model.save), ("replay.pkl", model.save_replay_buffer)):
-                tmp = run / f"tmp-{name}"
-                fn(tmp)
-                os.replace(tmp, run / name)
-            state = {
-                "step": int(model.num_timesteps),
-                "episode": self.episode,
-                "metrics_bytes": metrics.stat().st_size,
-                "wall_time": wall + time.perf_counter() - t0,
-            }
-            state_path.write_text(json.dumps(state))
+            """model.zip, replay.pkl, then state.json, each replaced atomically; a
+            Ctrl-C or SIGTERM meanwhile waits until all three are written."""
+            held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+            try:
+                self.fh.flush()
+                state = {
+                    "step": int(model.num_timesteps),
+                    "episode": self.episode,
+                    "metrics_bytes": metrics.stat().st_size,
+                    "wall_time": wall + time.perf_counter() - t0,
+                }
+                for name, write in (
+                    ("model.zip", model.save),
+                    ("replay.pkl", model.save_replay_buffer),
+                    ("state.json", lambda tmp: Path(tmp).write_text(json.dumps(state))),
+                ):
+                    tmp = run / f"tmp-{name}"
+                    write(tmp)
+                    os.replace(tmp, run / name)
+            finally:
+                signal.pthread_sigmask(signal.SIG_SETMASK, held)
 
         def _on_step(self) -> bool:
             for info in self.locals["infos"]:
@@ -708,6 +734,9 @@ def main() -> None:
         parser.error(f"--jobs must be at least 1, got {args.jobs}")
     args.out.mkdir(parents=True, exist_ok=True)
     args.figure = args.figure or args.out / "minatar.png"
+    # Started with SIGINT ignored (`cmd &` from a script), Python installs no
+    # handler, and a --jobs child would train on through its parent's SIGINT.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, _interrupt)
     import torch
 
@@ -715,10 +744,11 @@ def main() -> None:
     timings: dict[str, float] = {}
     failed: list[Part] = []
     parts = plan(args)
-    hours = sum(remaining_seconds(p, args) for p in parts) / 3600
+    left = [remaining_seconds(p, args) for p in parts]
+    hours, wall = sum(left) / 3600, max([sum(left) / args.jobs, *left]) / 3600
     print(
         f"[plan] {len(parts)} parts to {args.frames} frames: about {hours:.1f} h of one "
-        f"core at the measured rates, {hours / args.jobs:.1f} h with --jobs {args.jobs}",
+        f"core at the measured rates, at least {wall:.1f} h with --jobs {args.jobs}",
         flush=True,
     )
     if not args.report_only:

@@ -204,3 +204,14 @@ def test_a_checkpoint_from_before_segments_resumes_as_one_segment_of_unknown_set
     old, new = summary["segments"]
     assert old == {"from_step": 0, "to_step": 400, "wall_time_s": ckpt["loop"]["wall_time"]}
     assert (new["from_step"], new["to_step"], new["compile"]) == (400, 800, "none")
+
+
+def test_seeds_trained_apart_keep_their_own_segments_when_resumed_together(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    first = [_train("dqn", [d], [seed], total_steps=400)[0] for d, seed in ((a, 0), (b, 1))]
+    both = Trainer("dqn", None, [a, b], resume=True, total_steps=800, progress=False).run()
+    for alone, together in zip(first, both, strict=True):
+        mine, kept = alone["segments"][0], together["segments"][0]  # its own first invocation
+        assert kept == {**mine, "wall_time_s": pytest.approx(mine["wall_time_s"], abs=0.05)}
+        assert together["segments"][1]["seeds_in_batch"] == 2
+    assert both[0]["segments"][0]["wall_time_s"] != both[1]["segments"][0]["wall_time_s"]

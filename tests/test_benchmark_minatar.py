@@ -1,7 +1,9 @@
 """The pure parts of benchmarks/learning_minatar.py that its reported figures rest on."""
 
+import contextlib
 import importlib.util
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -111,16 +113,22 @@ def test_the_plan_batches_our_seeds_and_runs_sb3_one_seed_per_process_on_its_gam
     assert bench.Part("sb3-dqn", "Breakout", (2,)).name() == "sb3-dqn Breakout seed 2"
 
 
-def test_the_estimate_counts_from_the_least_advanced_finished_seed(tmp_path):
+def test_the_estimate_counts_from_the_least_advanced_seed_scaled_by_the_seeds(tmp_path):
     args = _args(tmp_path)
-    part = bench.Part("dqn", "Breakout", (0, 1))
-    per_100k = bench.SECONDS_PER_100K["dqn"]
+    part = bench.Part("dqn", "Breakout", (0, 1))  # 2 of the default 5 seeds
+    per_100k = bench.SECONDS_PER_100K["dqn"] * 2 / 5
     assert bench.remaining_seconds(part, args) == pytest.approx(5 * per_100k)
     for seed, steps in ((0, 300_000), (1, 200_000)):
         (run,) = bench.run_dirs(tmp_path, "dqn", "Breakout", [seed])
         run.mkdir(parents=True)
         (run / "summary.json").write_text(json.dumps({"total_steps": steps}))
     assert bench.remaining_seconds(part, args) == pytest.approx(3 * per_100k)
+    (run / "metrics.csv").write_text("step,episode,return,length\n250000,9,1.0,40\n")
+    assert bench.remaining_seconds(part, args) == pytest.approx(2.5 * per_100k)  # past its stage
+    sb3 = bench.Part("sb3-td3", "Breakout", (0,))
+    assert bench.remaining_seconds(sb3, args) == pytest.approx(
+        5 * bench.SECONDS_PER_100K["sb3-td3"]
+    )
     args.frames = 100_000
     assert bench.remaining_seconds(part, args) == 0.0
 
@@ -189,9 +197,71 @@ def test_jobs_runs_parts_in_parallel_child_processes_and_reports_them(tmp_path):
     ]
     assert "- dqn Breakout seed 0 to 200 frames (+ eval):" in done.stdout  # in the report
     assert (out / "minatar.png").is_file() and (out / "results-minatar.json").is_file()
+    args = _args(out, "frames", 200, "games", ["Breakout"], "learners", ["psadpg", "dqn"])
+    args.seeds = [0]
+    assert [bench.remaining_seconds(p, args) for p in bench.plan(args)] == [0.0, 0.0]
     again = subprocess.run(argv, capture_output=True, text=True, timeout=600)
-    assert "[plan] 2 parts to 200 frames: about 0.0 h" in again.stdout  # nothing left to do
+    assert again.returncode == 0, again.stderr[-3000:]
     assert len(json.loads((out / "timings.json").read_text())) == 2  # no timing for no work
+
+
+def _descendants(pid):
+    import subprocess
+
+    found, todo = [], [pid]
+    while todo:
+        ps = subprocess.run(["pgrep", "-P", str(todo.pop())], capture_output=True, text=True)
+        kids = [int(x) for x in ps.stdout.split()]
+        found += kids
+        todo += kids
+    return found
+
+
+@pytest.mark.slow
+def test_sigterm_to_jobs_started_with_sigint_ignored_saves_every_run_and_leaves_no_process(
+    tmp_path,
+):
+    """`cmd &` from a script starts Python with SIGINT ignored: the stop must still reach
+    the parts, which save their checkpoints mid-run, and nothing keeps running."""
+    import signal
+    import subprocess
+    import time
+
+    pytest.importorskip("minatar")
+    from agents.checkpoint import load_checkpoint
+
+    out = tmp_path / "bench"
+    argv = [sys.executable, str(_PATH), "--games", "Breakout", "--learners", "psadpg", "dqn"]
+    argv += ["--seeds", "0", "--frames", "50000", "--checkpoint-every", "100000"]
+    argv += ["--eval-episodes", "1", "--jobs", "2", "--out", str(out), "--compile", "none"]
+
+    def ignore_sigint():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    driver = subprocess.Popen(argv, stdout=subprocess.PIPE, text=True, preexec_fn=ignore_sigint)
+    runs = [out / "psadpg" / "psadpg-MinAtar-Breakout-v1-seed0"]
+    runs += [out / "dqn" / "dqn-MinAtar-Breakout-v1-seed0"]
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and not all((r / "metrics.csv").is_file() for r in runs):
+        time.sleep(0.2)
+    time.sleep(2.0)  # both are training now
+    family = _descendants(driver.pid)
+    assert len(family) >= 4  # two parts, each with its saei-train
+    try:
+        driver.terminate()
+        stdout, _ = driver.communicate(timeout=120)
+        assert driver.returncode != 0
+        for run in runs:  # saved on the signal: no checkpoint was due before 100000 steps
+            step = load_checkpoint(run / "checkpoint.pt")["loop"]["step"]
+            assert 0 < step < 50_000
+        time.sleep(0.5)
+        alive = [pid for pid in family if Path(f"/proc/{pid}").exists()]
+        assert not alive, (alive, stdout)
+    except BaseException:  # a failure leaves nothing training
+        for pid in [driver.pid, *family]:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+        raise
 
 
 def test_jobs_below_one_is_refused(tmp_path):
@@ -200,3 +270,35 @@ def test_jobs_below_one_is_refused(tmp_path):
     argv = [sys.executable, str(_PATH), "--jobs", "0", "--out", str(tmp_path)]
     done = subprocess.run(argv, capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "--jobs must be at least 1, got 0" in done.stderr
+
+
+@pytest.mark.slow
+def test_an_sb3_run_resumes_and_refuses_a_second_holder_and_a_torn_checkpoint(tmp_path):
+    import fcntl
+    import subprocess
+
+    pytest.importorskip("minatar")
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "bench"
+
+    def bench_run(frames):
+        argv = [sys.executable, str(_PATH), "--games", "Breakout", "--learners", "sb3-dqn"]
+        argv += ["--seeds", "0", "--frames", str(frames), "--checkpoint-every", "100"]
+        argv += ["--eval-episodes", "1", "--out", str(out), "--no-report"]
+        return subprocess.run(argv, capture_output=True, text=True, timeout=300)
+
+    assert bench_run(300).returncode == 0
+    (run,) = bench.run_dirs(out, "sb3-dqn", "Breakout", [0])
+    state = json.loads((run / "state.json").read_text())
+    assert state["step"] == 300 and not list(run.glob("tmp-*"))
+    with open(run / ".sb3.lock", "w") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)
+        busy = bench_run(400)
+    assert busy.returncode == 1 and "is in use by another run of this benchmark" in busy.stderr
+    (run / "state.json").write_text(json.dumps({**state, "step": 200}))
+    torn = bench_run(400)
+    assert torn.returncode == 1
+    assert "model.zip is at step 300, state.json at 200; the checkpoint is torn" in torn.stderr
+    (run / "state.json").write_text(json.dumps(state))
+    assert bench_run(400).returncode == 0
+    assert json.loads((run / "summary.json").read_text())["total_steps"] == 400
