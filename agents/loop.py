@@ -230,6 +230,11 @@ class SeedProgress:
         return means
 
 
+def _unknown_segment(loop: dict[str, Any]) -> dict[str, Any]:
+    """The one segment of a checkpoint from before segments were kept: its settings unknown."""
+    return {"from_step": 0, "to_step": int(loop["step"]), "wall_time_s": loop["wall_time"]}
+
+
 class Trainer:
     """One training run of ``algo`` for one or several seeds (fresh or resumed).
 
@@ -436,15 +441,8 @@ class Trainer:
             return 0, obs, [SeedProgress() for _ in self.seeds], logs, 0.0, 0
         ckpts = self.ckpts
         loop = ckpts[0]["loop"]
-        # Checkpoints from before segments were recorded: one segment, settings unknown.
         self._past_segments = [
-            list(
-                ck["loop"].get("segments")
-                or [
-                    {"from_step": 0, "to_step": int(loop["step"]), "wall_time_s": loop["wall_time"]}
-                ]
-            )
-            for ck in ckpts
+            list(ck["loop"].get("segments") or [_unknown_segment(ck["loop"])]) for ck in ckpts
         ]
         try:
             self.agent.load_state_dicts([ck["agent"] for ck in ckpts])
