@@ -121,6 +121,10 @@ class Part:
         seeds = f"{len(self.seeds)} seeds" if len(self.seeds) > 1 else f"seed {self.seeds[0]}"
         return f"{self.learner} {self.game} {seeds}"
 
+    def timing_key(self, frames: int) -> str:
+        """Its entry in ``OUT/timings.json`` for a stage to ``frames``."""
+        return f"{self.name()} to {frames} frames (+ eval)"
+
 
 def plan(args: argparse.Namespace) -> list[Part]:
     """The parts the games, learners and seeds asked for make (SB3 only on SB3_GAMES)."""
@@ -162,7 +166,7 @@ def run_part(part: Part, args: argparse.Namespace) -> float | None:
     if not trained:
         return None
     seconds = time.perf_counter() - start
-    key = f"{part.name()} to {args.frames} frames (+ eval)"
+    key = part.timing_key(args.frames)
     print(f"[time] {key}: {seconds:.0f} s", flush=True)
     record_timing(args.out / "timings.json", key, seconds)
     return seconds
@@ -761,7 +765,7 @@ def main() -> None:
         else:
             for part in parts:
                 if (seconds := run_part(part, args)) is not None:
-                    timings[f"{part.name()} to {args.frames} frames (+ eval)"] = seconds
+                    timings[part.timing_key(args.frames)] = seconds
     if not args.no_report:
         aggregate(args, timings)
     if failed:
