@@ -281,7 +281,7 @@ def sb3_model(learner: str, game: str, seed: int) -> Any:
     from agents.envs import make_task_env
     from saei.integrations.sb3 import OneHotReplayBuffer
 
-    class MinAtarTorso(BaseFeaturesExtractor):  # type: ignore[misc]
+    class MinAtarTorso(BaseFeaturesExtractor):
         """MinAtar's conv: 16 3x3 filters, stride 1, ReLU, flattened."""
 
         def __init__(self, space: gym.spaces.Box) -> None:
@@ -388,7 +388,7 @@ def train_sb3(learner: str, game: str, seed: int, args: argparse.Namespace) -> f
         model.exploration_schedule = functools.partial(_epsilon_at, frames=args.frames)
     t0 = time.perf_counter()
 
-    class Save(BaseCallback):  # type: ignore[misc]
+    class Save(BaseCallback):
         def __init__(self) -> None:
             super().__init__()
             self.episode = episode
@@ -491,7 +491,8 @@ def _evaluate_sb3(learner: str, game: str, run: Path, episodes: int) -> dict[str
     task = gym.wrappers.TimeLimit(make_task_env(env_id(game)), EVAL_MAX_STEPS)
     out = {}
     if learner == "sb3-dqn":
-        model = DQN.load(run / "model.zip", device="cpu")
+        dqn = DQN.load(run / "model.zip", device="cpu")
+        n_actions = gym.spaces.flatdim(task.action_space)  # Discrete(n): n
         for mode, eps in (("greedy", 0.0), ("sample", 0.1)):
             rng = np.random.default_rng(10_000)
             returns = []
@@ -500,18 +501,18 @@ def _evaluate_sb3(learner: str, game: str, run: Path, episodes: int) -> dict[str
                 total, done = 0.0, False
                 while not done:
                     if rng.random() < eps:
-                        a = int(rng.integers(task.action_space.n))
+                        a = int(rng.integers(n_actions))
                     else:
-                        a = int(model.predict(obs, deterministic=True)[0])
+                        a = int(dqn.predict(obs, deterministic=True)[0])
                     obs, r, term, trunc, _ = task.step(a)
                     total, done = total + float(r), term or trunc
                 returns.append(total)
             out[mode] = float(np.mean(returns))
         return out
-    model = TD3.load(run / "model.zip", device="cpu")
+    td3 = TD3.load(run / "model.zip", device="cpu")
     for mode in ("greedy", "sample"):
         out[mode] = float(
-            np.mean(evaluate_on_task(model, task, episodes, sampling=mode, seed=10_000))  # type: ignore[arg-type]
+            np.mean(evaluate_on_task(td3, task, episodes, sampling=mode, seed=10_000))  # type: ignore[arg-type]
         )
     return out
 

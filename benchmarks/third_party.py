@@ -48,7 +48,7 @@ import saei
 from saei.integrations.sb3 import OneHotNStepReplayBuffer, OneHotReplayBuffer, evaluate_on_task
 from saei.integrations.sb3_presets import continuous_preset
 
-CONTINUOUS = {"TD3": TD3, "SAC": SAC, "DDPG": DDPG}
+CONTINUOUS: dict[str, type[BaseAlgorithm]] = {"TD3": TD3, "SAC": SAC, "DDPG": DDPG}
 LEARNERS = ("TD3", "TD3+onehot", "SAC", "SAC+onehot", "DDPG", "DDPG+onehot", "DQN")
 DQN_ZOO: dict[str, Any] = {
     "learning_rate": 2.5e-4,
@@ -74,7 +74,7 @@ def build(learner: str, env_id: str, seed: int, n_steps: int = 1) -> BaseAlgorit
         return DQN("MlpPolicy", gym.make(env_id), seed=seed, device="cpu", **DQN_ZOO)
     name, _, buffer = learner.partition("+")
     env = saei.make(env_id)
-    n = env.action_space.shape[0]
+    n = env.layout.size
     extra: dict[str, Any] = {}
     if name == "DDPG":
         extra["action_noise"] = NormalActionNoise(np.zeros(n), np.full(n, 0.1))

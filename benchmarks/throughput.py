@@ -27,6 +27,7 @@ import os
 import statistics
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import gymnasium as gym
@@ -59,6 +60,17 @@ def ours(
         t = time.perf_counter()
         trainer.run()
         return len(seeds) * steps / (time.perf_counter() - t)
+
+
+#: One measurement: the round's index (the seed of a 1-seed run) -> env steps/s.
+Measure = Callable[[int], float]
+
+
+def batched(
+    algo: str, steps: int, seeds: list[int], compile: str = "none", **overrides: object
+) -> Measure:
+    """A measurement of one batched run of ``seeds``, the same in every round."""
+    return lambda _round: ours(algo, steps, seeds, compile, **overrides)
 
 
 def sb3_dqn(steps: int, seed: int) -> float:
@@ -102,17 +114,17 @@ def report(title: str, rates: dict[str, list[float]], base: str) -> None:
 
 def acrobot(args: argparse.Namespace) -> None:
     k = list(range(args.seeds))
-    learners = {
+    learners: dict[str, Measure] = {
         "SB3 DQN": lambda r: sb3_dqn(args.steps, r),
         "ours DQN, 1 seed": lambda r: ours("dqn", args.steps, [r]),
         "ours PSADPG, 1 seed": lambda r: ours("psadpg", args.steps, [r]),
-        f"ours DQN, {len(k)} seeds": lambda r: ours("dqn", args.steps, k),
-        f"ours PSADPG, {len(k)} seeds": lambda r: ours("psadpg", args.steps, k),
+        f"ours DQN, {len(k)} seeds": batched("dqn", args.steps, k),
+        f"ours PSADPG, {len(k)} seeds": batched("psadpg", args.steps, k),
     }
     for mode in ("update", "optimizer") if args.compile else ():
         for algo, name in (("dqn", "DQN"), ("psadpg", "PSADPG")):
-            learners[f"ours {name}, {len(k)} seeds, --compile {mode}"] = (
-                lambda r, algo=algo, mode=mode: ours(algo, args.steps, k, mode)
+            learners[f"ours {name}, {len(k)} seeds, --compile {mode}"] = batched(
+                algo, args.steps, k, mode
             )
     rates: dict[str, list[float]] = {name: [] for name in learners}
     for r in range(args.repeats):
@@ -143,7 +155,7 @@ def amidar(args: argparse.Namespace) -> None:
     acting = {**atari, "learning_starts": 10**9, "buffer_size": 10_000}
     learning = {**atari, "learning_starts": 500, "buffer_size": 10_000}
     n = args.steps
-    learners = {
+    learners: dict[str, Callable[[], float]] = {
         "Amidar env alone (random actions)": lambda: env_alone(n),
         "ours DQN, acting only": lambda: ours("dqn", n, [0], **acting),
         "ours PSADPG, acting only": lambda: ours("psadpg", n, [0], **acting),
@@ -171,8 +183,8 @@ def minatar(args: argparse.Namespace) -> None:
         "checkpoint_every": 0,
     }
     learners = {
-        f"ours {name}, {len(k)} seeds, --compile {mode}": (
-            lambda r, algo=algo, mode=mode: ours(algo, args.steps, k, mode, **preset)
+        f"ours {name}, {len(k)} seeds, --compile {mode}": batched(
+            algo, args.steps, k, mode, **preset
         )
         for algo, name in (("dqn", "DQN"), ("psadpg", "PSADPG"))
         for mode in ("none", "optimizer")

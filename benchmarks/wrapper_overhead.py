@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -23,7 +24,7 @@ from saei.simplex import SimplexNormalization
 from saei.spaces import ActionLayout
 
 
-def _time_steps(env: gym.Env, actions: list, steps: int) -> tuple[float, list]:
+def _time_steps(env: gym.Env[Any, Any], actions: list[Any], steps: int) -> tuple[float, list[Any]]:
     """Seconds per step over ``steps`` steps from ``reset(seed=0)``, and the task actions.
 
     Resets (unseeded) when an episode ends; returns the task action of every
@@ -50,7 +51,7 @@ def step_ratio(env_id: str, steps: int, repeats: int) -> tuple[float, float, flo
     """
     raw = gym.make(env_id)
     wrapped = saei.SurrogateProbabilityEnv(gym.make(env_id))
-    n = wrapped.action_space.shape[0]
+    n = wrapped.layout.size
     rng = np.random.default_rng(0)
     probs = [p.astype(np.float32) for p in rng.dirichlet(np.ones(n), size=steps)]
     _, tasks = _time_steps(wrapped, probs, steps)  # the sequence both envs then follow

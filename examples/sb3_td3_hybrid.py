@@ -49,7 +49,7 @@ def main() -> None:
     env = saei.make(ENV_ID, surrogate="logit", bound=3.0)
     print("TD3 acts in", env.action_space, "; the task gets", env.env.action_space)
     print("layout:", [(leaf.path, leaf.start, leaf.stop) for leaf in env.layout.leaves])
-    size = env.action_space.shape[0]
+    size = env.layout.size
     replay = {
         "replay_buffer_class": OneHotReplayBuffer,
         "replay_buffer_kwargs": {"task_action_space": env.env.action_space},

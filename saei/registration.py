@@ -12,7 +12,7 @@ Atari); :func:`make` and :func:`make_vec` take wrapper options too.
 from __future__ import annotations
 
 import inspect
-from typing import Any, Final, Literal
+from typing import Any, Final, Literal, overload
 
 import gymnasium as gym
 from gymnasium.envs.registration import WrapperSpec, parse_env_id
@@ -64,7 +64,15 @@ def _split_options(surrogate: str, kwargs: dict[str, Any]) -> tuple[dict[str, An
     return options, {k: v for k, v in kwargs.items() if k not in names}
 
 
-def make(env_id: str, *, surrogate: Surrogate = "probability", **kwargs: Any) -> gym.Env[Any, Any]:
+@overload
+def make(
+    env_id: str, *, surrogate: Literal["probability"] = ..., **kwargs: Any
+) -> SurrogateProbabilityEnv[Any]: ...
+@overload
+def make(env_id: str, *, surrogate: Literal["logit"], **kwargs: Any) -> SurrogateLogitEnv[Any]: ...
+def make(
+    env_id: str, *, surrogate: Surrogate = "probability", **kwargs: Any
+) -> SurrogateProbabilityEnv[Any] | SurrogateLogitEnv[Any]:
     """``gymnasium.make(env_id)`` wrapped in a surrogate wrapper.
 
     Args:
@@ -86,6 +94,26 @@ def make(env_id: str, *, surrogate: Surrogate = "probability", **kwargs: Any) ->
     return wrapper(gym.make(env_id, **env_kwargs), **options)  # type: ignore[no-any-return]
 
 
+@overload
+def make_vec(
+    env_id: str,
+    num_envs: int = 1,
+    *,
+    surrogate: Literal["probability"] = ...,
+    vectorization_mode: str | None = None,
+    vector_kwargs: dict[str, Any] | None = None,
+    **kwargs: Any,
+) -> SurrogateProbabilityVectorEnv: ...
+@overload
+def make_vec(
+    env_id: str,
+    num_envs: int = 1,
+    *,
+    surrogate: Literal["logit"],
+    vectorization_mode: str | None = None,
+    vector_kwargs: dict[str, Any] | None = None,
+    **kwargs: Any,
+) -> SurrogateLogitVectorEnv: ...
 def make_vec(
     env_id: str,
     num_envs: int = 1,
@@ -94,7 +122,7 @@ def make_vec(
     vectorization_mode: str | None = None,
     vector_kwargs: dict[str, Any] | None = None,
     **kwargs: Any,
-) -> gym.vector.VectorEnv:
+) -> SurrogateProbabilityVectorEnv | SurrogateLogitVectorEnv:
     """``gymnasium.make_vec(env_id, ...)`` wrapped in a vector surrogate wrapper.
 
     Sampling is batched over all sub-envs (one NumPy pass per step).

@@ -31,7 +31,7 @@ def test_import_saei_loads_gymnasium_and_numpy_only():
     [
         ["ruff", "check", "."],
         ["ruff", "format", "--check", "."],
-        ["mypy", "saei", "agents"],
+        ["mypy"],  # the files pyproject.toml names: saei, agents, benchmarks, examples
     ],
     ids=["ruff-check", "ruff-format", "mypy"],
 )
