@@ -571,6 +571,7 @@ def aggregate(args: argparse.Namespace, timings: dict[str, float]) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import EngFormatter
 
     rows: dict[tuple[str, str], dict[str, Any]] = {}
     fig, axes = plt.subplots(
@@ -611,6 +612,7 @@ def aggregate(args: argparse.Namespace, timings: dict[str, float]) -> None:
             ax.fill_between(grid, mean - std, mean + std, alpha=0.2)
         ax.set_title(f"MinAtar/{game}-v1")
         ax.set_xlabel("frames")
+        ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 300k, not 300000 (labels overlap)
     axes[0, 0].set_ylabel(f"training return (mean of last {WINDOW} episodes)")
     axes[0, 0].legend(fontsize=7)
     fig.tight_layout()
