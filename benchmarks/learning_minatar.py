@@ -101,11 +101,11 @@ def steps_done(run: Path) -> int:
 #: "Budget"): the plan's estimate, and the order in which ``--jobs`` starts
 #: parts (longest first).
 SECONDS_PER_100K = {
-    "psadpg": 1750,
-    "dqn": 1150,
+    "psadpg": 1620,
+    "dqn": 950,
     "psadpg-icl": 1100,
-    "sb3-dqn": 1170,
-    "sb3-td3": 2230,
+    "sb3-dqn": 310,
+    "sb3-td3": 640,
 }
 
 
