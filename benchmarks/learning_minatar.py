@@ -487,6 +487,7 @@ def _evaluate_sb3(learner: str, game: str, run: Path, episodes: int) -> dict[str
 
     from agents.envs import make_task_env
     from saei.integrations.sb3 import evaluate_on_task
+    from saei.sampling import Sampling
 
     task = gym.wrappers.TimeLimit(make_task_env(env_id(game)), EVAL_MAX_STEPS)
     out = {}
@@ -510,9 +511,10 @@ def _evaluate_sb3(learner: str, game: str, run: Path, episodes: int) -> dict[str
             out[mode] = float(np.mean(returns))
         return out
     td3 = TD3.load(run / "model.zip", device="cpu")
-    for mode in ("greedy", "sample"):
+    modes: tuple[Sampling, ...] = ("greedy", "sample")
+    for mode in modes:
         out[mode] = float(
-            np.mean(evaluate_on_task(td3, task, episodes, sampling=mode, seed=10_000))  # type: ignore[arg-type]
+            np.mean(evaluate_on_task(td3, task, episodes, sampling=mode, seed=10_000))
         )
     return out
 
