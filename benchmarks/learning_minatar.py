@@ -104,8 +104,8 @@ SECONDS_PER_100K = {
     "psadpg": 1620,
     "dqn": 950,
     "psadpg-icl": 1100,
-    "sb3-dqn": 310,
-    "sb3-td3": 640,
+    "sb3-dqn": 340,
+    "sb3-td3": 750,
 }
 
 
