@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import importlib.util
+import sys
+from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import gymnasium as gym
@@ -12,6 +16,17 @@ TAXI_ID = "Taxi-v4" if "Taxi-v4" in gym.registry else "Taxi-v3"
 #: Significance of every chi-square test: at a fixed seed the test is
 #: deterministic; a correct sampler fails it with probability 1e-3 per seed.
 ALPHA = 1e-3
+
+
+def load_benchmark(name: str) -> ModuleType:
+    """The script ``benchmarks/<name>.py`` imported as the module ``name``."""
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
 
 
 class GridMultiDiscreteEnv(gym.Env[np.ndarray, np.ndarray]):

@@ -1,7 +1,6 @@
 """The pure parts of benchmarks/learning_minatar.py that its reported figures rest on."""
 
 import contextlib
-import importlib.util
 import json
 import os
 import sys
@@ -10,12 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "learning_minatar.py"
-_SPEC = importlib.util.spec_from_file_location("learning_minatar", _PATH)
-assert _SPEC is not None and _SPEC.loader is not None
-bench = importlib.util.module_from_spec(_SPEC)
-sys.modules[_SPEC.name] = bench  # dataclasses look their module up there
-_SPEC.loader.exec_module(bench)
+from tests.helpers import load_benchmark
+
+bench = load_benchmark("learning_minatar")
+_PATH = Path(bench.__file__)
 
 
 def test_running_mean_covers_the_last_window_of_episodes_ended_by_each_frame():

@@ -1,20 +1,14 @@
 """benchmarks/published_minatar.py reads a curve's values off a matplotlib panel."""
 
 import doctest
-import importlib.util
 import io
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "published_minatar.py"
-_SPEC = importlib.util.spec_from_file_location("published_minatar", _PATH)
-assert _SPEC is not None and _SPEC.loader is not None
-published = importlib.util.module_from_spec(_SPEC)
-sys.modules[_SPEC.name] = published  # dataclasses look their module up there
-_SPEC.loader.exec_module(published)
+from tests.helpers import load_benchmark
+
+published = load_benchmark("published_minatar")
 
 
 def _panel(curves, y_ticks, dpi=150):
