@@ -779,4 +779,10 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except KeyboardInterrupt:  # the parts have saved their checkpoints: say so, no traceback
+        sys.exit(
+            "learning_minatar: interrupted; every run saved its checkpoint, "
+            "rerun the same command to resume"
+        )

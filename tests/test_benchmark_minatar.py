@@ -235,7 +235,9 @@ def test_sigterm_to_jobs_started_with_sigint_ignored_saves_every_run_and_leaves_
     def ignore_sigint():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
-    driver = subprocess.Popen(argv, stdout=subprocess.PIPE, text=True, preexec_fn=ignore_sigint)
+    driver = subprocess.Popen(
+        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=ignore_sigint
+    )
     runs = [out / "psadpg" / "psadpg-MinAtar-Breakout-v1-seed0"]
     runs += [out / "dqn" / "dqn-MinAtar-Breakout-v1-seed0"]
     deadline = time.monotonic() + 300
@@ -246,8 +248,10 @@ def test_sigterm_to_jobs_started_with_sigint_ignored_saves_every_run_and_leaves_
     assert len(family) >= 4  # two parts, each with its saei-train
     try:
         driver.terminate()
-        stdout, _ = driver.communicate(timeout=120)
-        assert driver.returncode != 0
+        stdout, stderr = driver.communicate(timeout=120)
+        assert driver.returncode == 1
+        assert "interrupted; every run saved its checkpoint, rerun the same command" in stderr
+        assert "Traceback" not in stderr
         for run in runs:  # saved on the signal: no checkpoint was due before 100000 steps
             step = load_checkpoint(run / "checkpoint.pt")["loop"]["step"]
             assert 0 < step < 50_000
