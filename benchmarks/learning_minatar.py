@@ -628,16 +628,20 @@ def aggregate(args: argparse.Namespace, timings: dict[str, float]) -> None:
     print(f"figure -> {args.figure}; numbers -> {results}")
 
 
-def claims(rows: dict[tuple[str, str], dict[str, Any]], full: int) -> list[str]:
-    lines = []
-    games = [g for g in GAMES if (g, "psadpg") in rows and (g, "dqn") in rows]
+def claims(
+    rows: dict[tuple[str, str], dict[str, Any]], full: int, learner: str = "psadpg"
+) -> list[str]:
+    """The paper's two Atari claims, judged for ``learner`` (a PSADPG variant) against DQN."""
+    name = LABELS[learner]
+    games = [g for g in GAMES if (g, learner) in rows and (g, "dqn") in rows]
     if not games:
-        return ["No game has both PSADPG and DQN runs yet: both claims unclear."]
-    budget = min(rows[(g, "psadpg")]["budget"] for g in games)
+        return [f"No game has both {name} and DQN runs yet: both claims unclear."]
+    budget = min(rows[(g, learner)]["budget"] for g in games)
     at = "at this budget" if budget < full else "at the full budget"
+    who = "" if learner == "psadpg" else f", judged for {name}"
     stable, near = [], []
     for g in games:
-        p, d = rows[(g, "psadpg")], rows[(g, "dqn")]
+        p, d = rows[(g, learner)], rows[(g, "dqn")]
         stable.append((g, np.mean(p["drop"]), np.mean(d["drop"]), p["spread"], d["spread"]))
         near.append((g, np.mean(p["final"]), np.mean(d["final"]), np.std(d["final"])))
     n_more_stable = sum(pd < dd and ps <= ds for _, pd, dd, ps, ds in stable)
@@ -652,20 +656,20 @@ def claims(rows: dict[tuple[str, str], dict[str, Any]], full: int) -> list[str]:
         verdict = "fails"
     else:
         verdict = "unclear"
-    lines.append(
-        f'- **"PSADPG performs more stable than DQN"**: {verdict} {at} ({budget} frames of '
-        f"{full}). PSADPG is more stable (smaller mean largest drop *and* no larger seed "
+    lines = [
+        f'- **"PSADPG performs more stable than DQN"**{who}: {verdict} {at} ({budget} frames '
+        f"of {full}). {name} is more stable (smaller mean largest drop *and* no larger seed "
         f"spread) on {n_more_stable} of {len(games)} games, less stable on "
-        f"{n_less_stable}. PSADPG vs DQN — {detail}."
-    )
+        f"{n_less_stable}. {name} vs DQN — {detail}."
+    ]
     n_near = sum(p >= 0.8 * d or p >= d - s for _, p, d, s in near)
     detail = "; ".join(f"{g}: {p:.2f} vs {d:.2f} (± {s:.2f})" for g, p, d, s in near)
     verdict = "holds" if n_near > len(games) / 2 else "fails"
     lines.append(
-        f'- **"PSADPG almost achieves the result of DQN"** (read as: PSADPG\'s mean '
-        f"final return >= 80% of DQN's, or within one DQN seed std): {verdict} {at} "
-        f"({budget} frames of {full}); it is on "
-        f"{n_near} of {len(games)} games. Final training return, PSADPG vs DQN — {detail}."
+        f'- **"PSADPG almost achieves the result of DQN"**{who} (read as: its mean final '
+        f"return >= 80% of DQN's, or within one DQN seed std): {verdict} {at} "
+        f"({budget} frames of {full}); it is on {n_near} of {len(games)} games. "
+        f"Final training return, {name} vs DQN — {detail}."
     )
     return lines
 
@@ -695,7 +699,10 @@ def report(
     if cut:
         out += ["", f"Evaluation episodes cut at {EVAL_MAX_STEPS} steps (the policy stalled, "
                 f"{args.eval_episodes} per seed and mode): " + "; ".join(cut) + "."]  # fmt: skip
-    out += ["", *claims(rows, args.full_budget), ""]
+    variants = [lrn for lrn in ("psadpg", "psadpg-icl") if any(k[1] == lrn for k in rows)]
+    for learner in variants or ["psadpg"]:
+        out += ["", *claims(rows, args.full_budget, learner)]
+    out.append("")
     if timings:
         out.append("Wall time of the parts run by the last invocation (2 shared CPU cores):")
         out += [f"- {k}: {v:.0f} s" for k, v in timings.items()]

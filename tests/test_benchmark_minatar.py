@@ -1,5 +1,6 @@
 """The pure parts of benchmarks/learning_minatar.py that its reported figures rest on."""
 
+import argparse
 import contextlib
 import json
 import os
@@ -50,6 +51,27 @@ def test_claims_are_judged_on_the_numbers_and_name_the_budget():
     stable, almost = bench.claims(far, 500_000)
     assert ": fails at the full budget" in stable and ": fails at the full budget" in almost
     assert "unclear" in bench.claims({}, 500_000)[0]
+
+
+def test_claims_judge_the_icl_variant_by_name_and_the_report_gives_both():
+    rows = {
+        ("Freeway", "psadpg"): _row([0.0, 2.0], [0.5, 0.6], budget=500_000),
+        ("Freeway", "psadpg-icl"): _row([18.0, 18.5], [0.1, 0.1], budget=500_000),
+        ("Freeway", "dqn"): _row([21.0, 22.0], [0.3, 0.3], budget=500_000),
+    }
+    stable, almost = bench.claims(rows, 500_000, "psadpg-icl")
+    assert '"**, judged for PSADPG + ICL: holds at the full budget' in stable
+    assert "PSADPG + ICL vs DQN — Freeway: drop 0.10 vs 0.30" in stable
+    assert ", judged for PSADPG + ICL (read as" in almost and "on 1 of 1 games" in almost
+    assert "Freeway: 18.25 vs 21.50" in almost
+    assert "No game has both PSADPG + ICL and DQN" in bench.claims({}, 500_000, "psadpg-icl")[0]
+    for key in rows:
+        rows[key] |= {"seeds": 2, "greedy": [], "sample": [], "eval_steps": [], "cut": {}}
+    args = argparse.Namespace(eval_episodes=10, full_budget=500_000)
+    text = bench.report(rows, args, {})
+    assert text.count("more stable than DQN") == 2 and text.count("judged for PSADPG + ICL") == 2
+    del rows[("Freeway", "psadpg-icl")]
+    assert "judged for" not in bench.report(rows, args, {})
 
 
 def test_record_timing_appends_one_entry_per_part(tmp_path):
