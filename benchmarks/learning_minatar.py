@@ -154,6 +154,20 @@ def remaining_seconds(part: Part, args: argparse.Namespace) -> float:
     return max(frames - done, 0) / 100_000 * SECONDS_PER_100K[part.learner] * scale
 
 
+def plan_line(left: list[float], frames: int, jobs: int) -> str:
+    """The ``[plan]`` line: how many parts are left and the hours they need.
+
+    >>> plan_line([0.0, 3600.0, 1800.0], 500_000, 2)
+    '[plan] 2 of 3 parts left to 500000 frames: about 1.5 h of one core ... 1.0 h with --jobs 2'
+    """
+    hours, wall = sum(left) / 3600, max([sum(left) / jobs, *left]) / 3600
+    n_left = sum(seconds > 0 for seconds in left)
+    return (
+        f"[plan] {n_left} of {len(left)} parts left to {frames} frames: about {hours:.1f} h "
+        f"of one core at the measured rates, at least {wall:.1f} h with --jobs {jobs}"
+    )
+
+
 def run_part(part: Part, args: argparse.Namespace) -> float | None:
     """Train ``part`` to ``--frames`` and evaluate it; its wall time (None: was done)."""
     start = time.perf_counter()
@@ -761,12 +775,7 @@ def main() -> None:
     failed: list[Part] = []
     parts = plan(args)
     left = [remaining_seconds(p, args) for p in parts]
-    hours, wall = sum(left) / 3600, max([sum(left) / args.jobs, *left]) / 3600
-    print(
-        f"[plan] {len(parts)} parts to {args.frames} frames: about {hours:.1f} h of one "
-        f"core at the measured rates, at least {wall:.1f} h with --jobs {args.jobs}",
-        flush=True,
-    )
+    print(plan_line(left, args.frames, args.jobs), flush=True)
     if not args.report_only:
         if args.jobs > 1:
             path = args.out / "timings.json"

@@ -2,6 +2,7 @@
 
 import argparse
 import contextlib
+import doctest
 import json
 import os
 import sys
@@ -204,7 +205,7 @@ def test_jobs_runs_parts_in_parallel_child_processes_and_reports_them(tmp_path):
     argv += ["--out", str(out), "--compile", "none"]
     done = subprocess.run(argv, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
-    assert "[plan] 2 parts to 200 frames" in done.stdout
+    assert "[plan] 2 of 2 parts left to 200 frames" in done.stdout
     assert "[done] psadpg Breakout seed 0" in done.stdout
     assert "[done] dqn Breakout seed 0" in done.stdout
     logs = sorted(p.name for p in (out / "logs").iterdir())
@@ -285,6 +286,15 @@ def test_sigterm_to_jobs_started_with_sigint_ignored_saves_every_run_and_leaves_
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGKILL)
         raise
+
+
+def test_the_plan_line_counts_only_the_parts_left_and_bounds_the_wall_time():
+    line = bench.plan_line([0.0, 7200.0, 1800.0, 0.0], 500_000, 2)
+    assert line.startswith("[plan] 2 of 4 parts left to 500000 frames: about 2.5 h of one core")
+    assert line.endswith("at least 2.0 h with --jobs 2")  # the longest part bounds it
+    assert bench.plan_line([0.0], 100, 1).startswith("[plan] 0 of 1 parts left")
+    flags = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
+    assert doctest.testmod(bench, optionflags=flags) == (0, 1)  # plan_line's example
 
 
 def test_jobs_below_one_is_refused(tmp_path):
