@@ -366,6 +366,18 @@ def _epsilon_at(progress_remaining: float, frames: int) -> float:
     return _epsilon(round((1.0 - progress_remaining) * frames))
 
 
+def drop_uncommitted(run: Path, state: dict[str, Any]) -> None:
+    """Remove the SB3 checkpoint files of ``run`` that ``state`` (its state.json) does not name.
+
+    Those are the files a save left half-written (``tmp-*``) or wrote before
+    its commit, and the commits before this one.
+    """
+    keep = {state["model"], state["replay"], "state.json"}
+    for path in [*run.glob("tmp-*"), *run.glob("model-*.zip"), *run.glob("replay-*.pkl")]:
+        if path.name not in keep:
+            path.unlink()
+
+
 def train_sb3(learner: str, game: str, seed: int, args: argparse.Namespace) -> float:
     from stable_baselines3 import DQN, TD3
     from stable_baselines3.common.callbacks import BaseCallback
@@ -383,15 +395,11 @@ def train_sb3(learner: str, game: str, seed: int, args: argparse.Namespace) -> f
     state_path = run / "state.json"
     model = sb3_model(learner, game, seed)
     metrics = run / "metrics.csv"
-    if (run / "model.zip").is_file() and state_path.is_file():
+    if state_path.is_file():
         state = json.loads(state_path.read_text())
-        model = cls.load(run / "model.zip", env=model.get_env(), device="cpu")
-        if model.num_timesteps != state["step"]:  # killed (SIGKILL) between the two writes
-            sys.exit(
-                f"{run}: model.zip is at step {model.num_timesteps}, state.json at "
-                f"{state['step']}; the checkpoint is torn: remove {run} to start it over"
-            )
-        model.load_replay_buffer(run / "replay.pkl")
+        drop_uncommitted(run, state)
+        model = cls.load(run / state["model"], env=model.get_env(), device="cpu")
+        model.load_replay_buffer(run / state["replay"])
         with open(metrics, "r+b") as fh:  # rows after the checkpoint are recomputed
             fh.truncate(state["metrics_bytes"])
         episode, wall = state["episode"], state["wall_time"]
@@ -409,25 +417,32 @@ def train_sb3(learner: str, game: str, seed: int, args: argparse.Namespace) -> f
             self.fh = open(metrics, "a")  # noqa: SIM115
 
         def save(self) -> None:
-            """model.zip, replay.pkl, then state.json, each replaced atomically; a
+            """model-STEP.zip and replay-STEP.pkl, then state.json naming them:
+            the commit. Each file is written aside and moved in place
+            (``os.replace`` is atomic), so a crash, SIGKILL included, leaves the
+            last commit whole; its older files go once the new one is in. A
             Ctrl-C or SIGTERM meanwhile waits until all three are written."""
             held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
             try:
                 self.fh.flush()
+                step = int(model.num_timesteps)
                 state = {
-                    "step": int(model.num_timesteps),
+                    "step": step,
                     "episode": self.episode,
                     "metrics_bytes": metrics.stat().st_size,
                     "wall_time": wall + time.perf_counter() - t0,
+                    "model": f"model-{step}.zip",
+                    "replay": f"replay-{step}.pkl",
                 }
                 for name, write in (
-                    ("model.zip", model.save),
-                    ("replay.pkl", model.save_replay_buffer),
+                    (state["model"], model.save),
+                    (state["replay"], model.save_replay_buffer),
                     ("state.json", lambda tmp: Path(tmp).write_text(json.dumps(state))),
                 ):
                     tmp = run / f"tmp-{name}"
                     write(tmp)
                     os.replace(tmp, run / name)
+                drop_uncommitted(run, state)
             finally:
                 signal.pthread_sigmask(signal.SIG_SETMASK, held)
 
@@ -504,9 +519,10 @@ def _evaluate_sb3(learner: str, game: str, run: Path, episodes: int) -> dict[str
     from saei.sampling import Sampling
 
     task = gym.wrappers.TimeLimit(make_task_env(env_id(game)), EVAL_MAX_STEPS)
+    committed = json.loads((run / "state.json").read_text())
     out = {}
     if learner == "sb3-dqn":
-        dqn = DQN.load(run / "model.zip", device="cpu")
+        dqn = DQN.load(run / committed["model"], device="cpu")
         n_actions = gym.spaces.flatdim(task.action_space)  # Discrete(n): n
         for mode, eps in (("greedy", 0.0), ("sample", 0.1)):
             rng = np.random.default_rng(10_000)
@@ -524,7 +540,7 @@ def _evaluate_sb3(learner: str, game: str, run: Path, episodes: int) -> dict[str
                 returns.append(total)
             out[mode] = float(np.mean(returns))
         return out
-    td3 = TD3.load(run / "model.zip", device="cpu")
+    td3 = TD3.load(run / committed["model"], device="cpu")
     modes: tuple[Sampling, ...] = ("greedy", "sample")
     for mode in modes:
         out[mode] = float(

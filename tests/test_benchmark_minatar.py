@@ -306,7 +306,9 @@ def test_jobs_below_one_is_refused(tmp_path):
 
 
 @pytest.mark.slow
-def test_an_sb3_run_resumes_and_refuses_a_second_holder_and_a_torn_checkpoint(tmp_path):
+def test_an_sb3_run_resumes_from_its_last_commit_whatever_a_crash_left_and_refuses_a_second_holder(
+    tmp_path,
+):
     import fcntl
     import subprocess
 
@@ -320,18 +322,26 @@ def test_an_sb3_run_resumes_and_refuses_a_second_holder_and_a_torn_checkpoint(tm
         argv += ["--eval-episodes", "1", "--out", str(out), "--no-report"]
         return subprocess.run(argv, capture_output=True, text=True, timeout=300)
 
+    def files(run):
+        return sorted(p.name for p in run.iterdir() if p.suffix in (".zip", ".pkl", ".json"))
+
     assert bench_run(300).returncode == 0
     (run,) = bench.run_dirs(out, "sb3-dqn", "Breakout", [0])
     state = json.loads((run / "state.json").read_text())
-    assert state["step"] == 300 and not list(run.glob("tmp-*"))
+    assert state["step"] == 300 and state["model"] == "model-300.zip"
+    committed = ["bench_eval.json", "model-300.zip", "replay-300.pkl", "state.json", "summary.json"]
+    assert files(run) == committed  # the commits at 100 and 200 are gone
     with open(run / ".sb3.lock", "w") as held:
         fcntl.flock(held, fcntl.LOCK_EX)
         busy = bench_run(400)
     assert busy.returncode == 1 and "is in use by another run of this benchmark" in busy.stderr
-    (run / "state.json").write_text(json.dumps({**state, "step": 200}))
-    torn = bench_run(400)
-    assert torn.returncode == 1
-    assert "model.zip is at step 300, state.json at 200; the checkpoint is torn" in torn.stderr
-    (run / "state.json").write_text(json.dumps(state))
-    assert bench_run(400).returncode == 0
+    # A SIGKILL during the save at step 350: its model in place, its replay half
+    # written, state.json still naming step 300.
+    (run / "model-350.zip").write_bytes(b"half a model")
+    (run / "tmp-replay-350.pkl").write_bytes(b"half a replay")
+    resumed = bench_run(400)
+    assert resumed.returncode == 0, resumed.stderr
     assert json.loads((run / "summary.json").read_text())["total_steps"] == 400
+    assert files(run) == [name.replace("300", "400") for name in committed]
+    steps = [int(line.split(",")[0]) for line in (run / "metrics.csv").read_text().split()[1:]]
+    assert steps == sorted(steps) and steps[-1] <= 400  # no row twice after the resume
