@@ -28,8 +28,9 @@ Each invocation first prints its plan: the parts and the hours they need at
 the rates measured here (:data:`SECONDS_PER_100K`). ``--jobs N`` runs N parts
 at once, each its own process with one torch thread (one per core), longest
 first, their output in ``OUT/logs/``. Ctrl-C or SIGTERM stops the benchmark
-with every ``saei-train`` checkpoint saved; an SB3 part restarts from its last
-checkpoint, at most ``--checkpoint-every`` frames back.
+with every run's checkpoint saved where it stopped (an SB3 run's at the end of
+the step it was in). An SB3 checkpoint survives even SIGKILL: its state.json
+names the files written before it, each moved into place atomically.
 
     python benchmarks/learning_minatar.py --frames 500000 --jobs 2   # everything, 2 cores
     python benchmarks/learning_minatar.py --games Breakout --learners psadpg dqn --frames 20000
@@ -191,8 +192,7 @@ def run_parallel(parts: list[Part], args: argparse.Namespace) -> list[Part]:
 
     Each child is this script on one part (``--no-report``), its output in
     ``OUT/logs/``. On Ctrl-C or SIGTERM every running child gets SIGINT and is
-    waited for (our learners save their checkpoints; an SB3 part keeps its last
-    one, at most ``--checkpoint-every`` frames back).
+    waited for (each saves its checkpoints where it stopped).
     """
     logs = args.out / "logs"
     logs.mkdir(parents=True, exist_ok=True)
@@ -420,31 +420,26 @@ def train_sb3(learner: str, game: str, seed: int, args: argparse.Namespace) -> f
             """model-STEP.zip and replay-STEP.pkl, then state.json naming them:
             the commit. Each file is written aside and moved in place
             (``os.replace`` is atomic), so a crash, SIGKILL included, leaves the
-            last commit whole; its older files go once the new one is in. A
-            Ctrl-C or SIGTERM meanwhile waits until all three are written."""
-            held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
-            try:
-                self.fh.flush()
-                step = int(model.num_timesteps)
-                state = {
-                    "step": step,
-                    "episode": self.episode,
-                    "metrics_bytes": metrics.stat().st_size,
-                    "wall_time": wall + time.perf_counter() - t0,
-                    "model": f"model-{step}.zip",
-                    "replay": f"replay-{step}.pkl",
-                }
-                for name, write in (
-                    (state["model"], model.save),
-                    (state["replay"], model.save_replay_buffer),
-                    ("state.json", lambda tmp: Path(tmp).write_text(json.dumps(state))),
-                ):
-                    tmp = run / f"tmp-{name}"
-                    write(tmp)
-                    os.replace(tmp, run / name)
-                drop_uncommitted(run, state)
-            finally:
-                signal.pthread_sigmask(signal.SIG_SETMASK, held)
+            last commit whole; its older files go once the new one is in."""
+            self.fh.flush()
+            step = int(model.num_timesteps)
+            state = {
+                "step": step,
+                "episode": self.episode,
+                "metrics_bytes": metrics.stat().st_size,
+                "wall_time": wall + time.perf_counter() - t0,
+                "model": f"model-{step}.zip",
+                "replay": f"replay-{step}.pkl",
+            }
+            for name, write in (
+                (state["model"], model.save),
+                (state["replay"], model.save_replay_buffer),
+                ("state.json", lambda tmp: Path(tmp).write_text(json.dumps(state))),
+            ):
+                tmp = run / f"tmp-{name}"
+                write(tmp)
+                os.replace(tmp, run / name)
+            drop_uncommitted(run, state)
 
         def _on_step(self) -> bool:
             for info in self.locals["infos"]:
@@ -456,12 +451,23 @@ def train_sb3(learner: str, game: str, seed: int, args: argparse.Namespace) -> f
                     )
             if model.num_timesteps % args.checkpoint_every == 0:
                 self.save()
-            return True
+            return not stop  # False ends learn() after this step
 
     cb = Save()
-    model.learn(args.frames - model.num_timesteps, callback=cb, reset_num_timesteps=False)
-    cb.save()
-    cb.fh.close()
+    stop: list[int] = []  # Ctrl-C or SIGTERM: learn() ends at this step, saved there
+    previous = {
+        sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
+        for sig in (signal.SIGINT, signal.SIGTERM)
+    }
+    try:
+        model.learn(args.frames - model.num_timesteps, callback=cb, reset_num_timesteps=False)
+        cb.save()
+    finally:
+        cb.fh.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if stop:
+        raise KeyboardInterrupt
     seconds = json.loads(state_path.read_text())["wall_time"]
     (run / "summary.json").write_text(
         json.dumps(

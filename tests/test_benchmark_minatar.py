@@ -345,3 +345,33 @@ def test_an_sb3_run_resumes_from_its_last_commit_whatever_a_crash_left_and_refus
     assert files(run) == [name.replace("300", "400") for name in committed]
     steps = [int(line.split(",")[0]) for line in (run / "metrics.csv").read_text().split()[1:]]
     assert steps == sorted(steps) and steps[-1] <= 400  # no row twice after the resume
+
+
+@pytest.mark.slow
+def test_sigterm_stops_an_sb3_run_saved_at_the_step_it_was_in(tmp_path):
+    import subprocess
+    import time
+
+    pytest.importorskip("minatar")
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "bench"
+
+    def bench_argv(frames):
+        argv = [sys.executable, str(_PATH), "--games", "Breakout", "--learners", "sb3-dqn"]
+        argv += ["--seeds", "0", "--frames", str(frames), "--checkpoint-every", "1000000"]
+        return [*argv, "--eval-episodes", "1", "--out", str(out), "--no-report"]
+
+    proc = subprocess.Popen(bench_argv(1_000_000), stderr=subprocess.PIPE, text=True)
+    (run,) = bench.run_dirs(out, "sb3-dqn", "Breakout", [0])
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and len(bench.read_curve(run)[0]) < 3:
+        time.sleep(0.1)  # three episodes logged: training is under way
+    proc.terminate()
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1 and "interrupted; every run saved its checkpoint" in err
+    state = json.loads((run / "state.json").read_text())
+    assert 0 < state["step"] < 1_000_000 and (run / state["model"]).is_file()
+    assert not (run / "summary.json").exists()  # stopped, not finished
+    resumed = subprocess.run(bench_argv(state["step"] + 50), capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    assert json.loads((run / "summary.json").read_text())["total_steps"] == state["step"] + 50
