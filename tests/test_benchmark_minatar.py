@@ -305,6 +305,13 @@ def test_jobs_below_one_is_refused(tmp_path):
     assert done.returncode == 2 and "--jobs must be at least 1, got 0" in done.stderr
 
 
+def _sb3_dqn_breakout_argv(out: Path, frames: int, checkpoint_every: int) -> list[str]:
+    """The benchmark on SB3 DQN, Breakout, seed 0, one evaluation episode, no report."""
+    argv = [sys.executable, str(_PATH), "--games", "Breakout", "--learners", "sb3-dqn"]
+    argv += ["--seeds", "0", "--frames", str(frames), "--checkpoint-every", str(checkpoint_every)]
+    return [*argv, "--eval-episodes", "1", "--out", str(out), "--no-report"]
+
+
 @pytest.mark.slow
 def test_an_sb3_run_resumes_from_its_last_commit_whatever_a_crash_left_and_refuses_a_second_holder(
     tmp_path,
@@ -317,9 +324,7 @@ def test_an_sb3_run_resumes_from_its_last_commit_whatever_a_crash_left_and_refus
     out = tmp_path / "bench"
 
     def bench_run(frames):
-        argv = [sys.executable, str(_PATH), "--games", "Breakout", "--learners", "sb3-dqn"]
-        argv += ["--seeds", "0", "--frames", str(frames), "--checkpoint-every", "100"]
-        argv += ["--eval-episodes", "1", "--out", str(out), "--no-report"]
+        argv = _sb3_dqn_breakout_argv(out, frames, checkpoint_every=100)
         return subprocess.run(argv, capture_output=True, text=True, timeout=300)
 
     def files(run):
@@ -355,13 +360,11 @@ def test_sigterm_stops_an_sb3_run_saved_at_the_step_it_was_in(tmp_path):
     pytest.importorskip("minatar")
     pytest.importorskip("stable_baselines3")
     out = tmp_path / "bench"
-
-    def bench_argv(frames):
-        argv = [sys.executable, str(_PATH), "--games", "Breakout", "--learners", "sb3-dqn"]
-        argv += ["--seeds", "0", "--frames", str(frames), "--checkpoint-every", "1000000"]
-        return [*argv, "--eval-episodes", "1", "--out", str(out), "--no-report"]
-
-    proc = subprocess.Popen(bench_argv(1_000_000), stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        _sb3_dqn_breakout_argv(out, 1_000_000, checkpoint_every=1_000_000),
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     (run,) = bench.run_dirs(out, "sb3-dqn", "Breakout", [0])
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and len(bench.read_curve(run)[0]) < 3:
@@ -372,6 +375,7 @@ def test_sigterm_stops_an_sb3_run_saved_at_the_step_it_was_in(tmp_path):
     state = json.loads((run / "state.json").read_text())
     assert 0 < state["step"] < 1_000_000 and (run / state["model"]).is_file()
     assert not (run / "summary.json").exists()  # stopped, not finished
-    resumed = subprocess.run(bench_argv(state["step"] + 50), capture_output=True, text=True)
+    argv = _sb3_dqn_breakout_argv(out, state["step"] + 50, checkpoint_every=1_000_000)
+    resumed = subprocess.run(argv, capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
     assert json.loads((run / "summary.json").read_text())["total_steps"] == state["step"] + 50
