@@ -28,9 +28,9 @@ Each invocation first prints its plan: the parts and the hours they need at
 the rates measured here (:data:`SECONDS_PER_100K`). ``--jobs N`` runs N parts
 at once, each its own process with one torch thread (one per core), longest
 first, their output in ``OUT/logs/``. Ctrl-C or SIGTERM stops the benchmark
-with every run's checkpoint saved where it stopped (an SB3 run's at the end of
-the step it was in). An SB3 checkpoint survives even SIGKILL: its state.json
-names the files written before it, each moved into place atomically.
+with every run's checkpoint saved where it stopped (an SB3 run's between two
+steps). An SB3 checkpoint survives even SIGKILL: its state.json names the
+files written before it, each fsynced and moved into place atomically.
 
     python benchmarks/learning_minatar.py --frames 500000 --jobs 2   # everything, 2 cores
     python benchmarks/learning_minatar.py --games Breakout --learners psadpg dqn --frames 20000
@@ -41,10 +41,12 @@ names the files written before it, each moved into place atomically.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import dataclasses
 import fcntl
 import functools
+import io
 import json
 import math
 import os
@@ -61,6 +63,7 @@ import numpy as np
 # subprocesses run from the working directory alike).
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from agents.checkpoint import atomic_write_bytes  # noqa: E402
 from agents.loop import COMPILE_MODES  # noqa: E402
 
 GAMES = ("Breakout", "Asterix", "Freeway", "Seaquest", "SpaceInvaders")
@@ -369,11 +372,11 @@ def _epsilon_at(progress_remaining: float, frames: int) -> float:
 def drop_uncommitted(run: Path, state: dict[str, Any]) -> None:
     """Remove the SB3 checkpoint files of ``run`` that ``state`` (its state.json) does not name.
 
-    Those are the files a save left half-written (``tmp-*``) or wrote before
+    Those are the files a save left half-written (``*.tmp``) or wrote before
     its commit, and the commits before this one.
     """
-    keep = {state["model"], state["replay"], "state.json"}
-    for path in [*run.glob("tmp-*"), *run.glob("model-*.zip"), *run.glob("replay-*.pkl")]:
+    keep = {state["model"], state["replay"]}
+    for path in [*run.glob("*.tmp"), *run.glob("model-*.zip"), *run.glob("replay-*.pkl")]:
         if path.name not in keep:
             path.unlink()
 
@@ -410,19 +413,27 @@ def train_sb3(learner: str, game: str, seed: int, args: argparse.Namespace) -> f
         model.exploration_schedule = functools.partial(_epsilon_at, frames=args.frames)
     t0 = time.perf_counter()
 
+    class Stop(Exception):
+        """Ends ``learn()`` between two steps (raised from the callback)."""
+
     class Save(BaseCallback):
         def __init__(self) -> None:
             super().__init__()
             self.episode = episode
+            self.committed = model.num_timesteps if state_path.is_file() else None
             self.fh = open(metrics, "a")  # noqa: SIM115
 
         def save(self) -> None:
             """model-STEP.zip and replay-STEP.pkl, then state.json naming them:
-            the commit. Each file is written aside and moved in place
-            (``os.replace`` is atomic), so a crash, SIGKILL included, leaves the
-            last commit whole; its older files go once the new one is in."""
-            self.fh.flush()
+            the commit. Each file is written aside, fsynced and moved in place
+            (``atomic_write_bytes``), so a crash of this process, SIGKILL
+            included, leaves the last commit whole; its older files go once
+            the new one is in. A step already committed is not written again."""
             step = int(model.num_timesteps)
+            if step == self.committed:
+                return
+            self.fh.flush()
+            os.fsync(self.fh.fileno())
             state = {
                 "step": step,
                 "episode": self.episode,
@@ -434,12 +445,23 @@ def train_sb3(learner: str, game: str, seed: int, args: argparse.Namespace) -> f
             for name, write in (
                 (state["model"], model.save),
                 (state["replay"], model.save_replay_buffer),
-                ("state.json", lambda tmp: Path(tmp).write_text(json.dumps(state))),
             ):
-                tmp = run / f"tmp-{name}"
-                write(tmp)
-                os.replace(tmp, run / name)
+                buf = io.BytesIO()
+                write(buf)
+                atomic_write_bytes(run / name, buf.getvalue())
+            atomic_write_bytes(state_path, json.dumps(state).encode())
+            self.committed = step
             drop_uncommitted(run, state)
+
+        def _on_rollout_start(self) -> None:
+            # SB3 calls this before each step (train_freq 1), once the last
+            # step's transition is stored and its update done: the point where
+            # a checkpoint holds exactly num_timesteps steps. (on_step comes
+            # before both, and returning False from it drops them.)
+            if model.num_timesteps % args.checkpoint_every == 0:
+                self.save()
+            if stop:
+                raise Stop
 
         def _on_step(self) -> bool:
             for info in self.locals["infos"]:
@@ -449,18 +471,18 @@ def train_sb3(learner: str, game: str, seed: int, args: argparse.Namespace) -> f
                     self.fh.write(
                         f"{model.num_timesteps},{self.episode},{float(ep['r'])},{int(ep['l'])}\n"
                     )
-            if model.num_timesteps % args.checkpoint_every == 0:
-                self.save()
-            return not stop  # False ends learn() after this step
+                    self.fh.flush()  # progress shows in metrics.csv as it happens
+            return True
 
     cb = Save()
-    stop: list[int] = []  # Ctrl-C or SIGTERM: learn() ends at this step, saved there
+    stop: list[int] = []  # Ctrl-C or SIGTERM: learn() ends before the next step, saved there
     previous = {
         sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
         for sig in (signal.SIGINT, signal.SIGTERM)
     }
     try:
-        model.learn(args.frames - model.num_timesteps, callback=cb, reset_num_timesteps=False)
+        with contextlib.suppress(Stop):
+            model.learn(args.frames - model.num_timesteps, callback=cb, reset_num_timesteps=False)
         cb.save()
     finally:
         cb.fh.close()
@@ -469,21 +491,16 @@ def train_sb3(learner: str, game: str, seed: int, args: argparse.Namespace) -> f
     if stop:
         raise KeyboardInterrupt
     seconds = json.loads(state_path.read_text())["wall_time"]
-    (run / "summary.json").write_text(
-        json.dumps(
-            {
-                "learner": learner,
-                "env_id": env_id(game),
-                "seed": seed,
-                "total_steps": int(model.num_timesteps),
-                "wall_time_s": seconds,
-                "episodes": cb.episode,
-                "env_steps_per_s": model.num_timesteps / seconds,
-            },
-            indent=2,
-        )
-        + "\n"
-    )
+    summary = {
+        "learner": learner,
+        "env_id": env_id(game),
+        "seed": seed,
+        "total_steps": int(model.num_timesteps),
+        "wall_time_s": seconds,
+        "episodes": cb.episode,
+        "env_steps_per_s": model.num_timesteps / seconds,
+    }
+    atomic_write_bytes(run / "summary.json", (json.dumps(summary, indent=2) + "\n").encode())
     return time.perf_counter() - t0
 
 
@@ -512,7 +529,7 @@ def evaluate_run(learner: str, game: str, run: Path, episodes: int) -> dict[str,
         for mode in ("greedy", "sample"):
             result = evaluate(run, episodes, mode, seed=10_000, max_steps=EVAL_MAX_STEPS)
             out[mode], out[f"{mode}_cut"] = float(result["mean_return"]), result["cut_episodes"]
-    cache.write_text(json.dumps(out) + "\n")
+    atomic_write_bytes(cache, (json.dumps(out) + "\n").encode())
     return out
 
 
@@ -751,9 +768,7 @@ def record_timing(path: Path, part: str, seconds: float) -> None:
     with open(path.with_name(f"{path.name}.lock"), "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # parallel parts: one read-append-replace at a time
         old = json.loads(path.read_text()) if path.is_file() else []
-        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps([*old, {part: seconds}], indent=1) + "\n")
-        os.replace(tmp, path)
+        atomic_write_bytes(path, (json.dumps([*old, {part: seconds}], indent=1) + "\n").encode())
 
 
 def main() -> None:

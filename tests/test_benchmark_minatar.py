@@ -312,6 +312,17 @@ def _sb3_dqn_breakout_argv(out: Path, frames: int, checkpoint_every: int) -> lis
     return [*argv, "--eval-episodes", "1", "--out", str(out), "--no-report"]
 
 
+def _transitions(replay: Path) -> int:
+    """How many transitions an SB3 replay-buffer pickle holds."""
+    from stable_baselines3.common.save_util import load_from_pkl
+
+    return int(load_from_pkl(replay).size())
+
+
+def _episodes(run: Path) -> list[int]:
+    return [int(line.split(",")[1]) for line in (run / "metrics.csv").read_text().split()[1:]]
+
+
 @pytest.mark.slow
 def test_an_sb3_run_resumes_from_its_last_commit_whatever_a_crash_left_and_refuses_a_second_holder(
     tmp_path,
@@ -334,6 +345,7 @@ def test_an_sb3_run_resumes_from_its_last_commit_whatever_a_crash_left_and_refus
     (run,) = bench.run_dirs(out, "sb3-dqn", "Breakout", [0])
     state = json.loads((run / "state.json").read_text())
     assert state["step"] == 300 and state["model"] == "model-300.zip"
+    assert _transitions(run / "replay-300.pkl") == 300  # the checkpoint holds every step
     committed = ["bench_eval.json", "model-300.zip", "replay-300.pkl", "state.json", "summary.json"]
     assert files(run) == committed  # the commits at 100 and 200 are gone
     with open(run / ".sb3.lock", "w") as held:
@@ -341,19 +353,27 @@ def test_an_sb3_run_resumes_from_its_last_commit_whatever_a_crash_left_and_refus
         busy = bench_run(400)
     assert busy.returncode == 1 and "is in use by another run of this benchmark" in busy.stderr
     # A SIGKILL during the save at step 350: its model in place, its replay half
-    # written, state.json still naming step 300.
+    # written, state.json still naming step 300, a row logged after it. The
+    # commit's episode count is raised by 1000 to see the resume continue it.
     (run / "model-350.zip").write_bytes(b"half a model")
-    (run / "tmp-replay-350.pkl").write_bytes(b"half a replay")
+    (run / "replay-350.pkl.tmp").write_bytes(b"half a replay")
+    with open(run / "metrics.csv", "a") as fh:
+        fh.write("340,999,1.0,40\n")
+    (run / "summary.json").unlink()
+    (run / "state.json").write_text(json.dumps({**state, "episode": state["episode"] + 1000}))
+    before = _episodes(run)[:-1]
     resumed = bench_run(400)
     assert resumed.returncode == 0, resumed.stderr
     assert json.loads((run / "summary.json").read_text())["total_steps"] == 400
     assert files(run) == [name.replace("300", "400") for name in committed]
-    steps = [int(line.split(",")[0]) for line in (run / "metrics.csv").read_text().split()[1:]]
-    assert steps == sorted(steps) and steps[-1] <= 400  # no row twice after the resume
+    assert _transitions(run / "replay-400.pkl") == 400
+    after = _episodes(run)
+    assert after[: len(before)] == before and 999 not in after  # the row past the commit is gone
+    assert after[len(before) :] == list(range(before[-1] + 1001, after[-1] + 1))
 
 
 @pytest.mark.slow
-def test_sigterm_stops_an_sb3_run_saved_at_the_step_it_was_in(tmp_path):
+def test_sigterm_stops_an_sb3_run_saved_between_two_steps(tmp_path):
     import subprocess
     import time
 
@@ -368,12 +388,14 @@ def test_sigterm_stops_an_sb3_run_saved_at_the_step_it_was_in(tmp_path):
     (run,) = bench.run_dirs(out, "sb3-dqn", "Breakout", [0])
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and len(bench.read_curve(run)[0]) < 3:
-        time.sleep(0.1)  # three episodes logged: training is under way
+        time.sleep(0.1)
+    assert len(bench.read_curve(run)[0]) >= 3, "no three episodes logged in 120 s"
     proc.terminate()
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 1 and "interrupted; every run saved its checkpoint" in err
     state = json.loads((run / "state.json").read_text())
     assert 0 < state["step"] < 1_000_000 and (run / state["model"]).is_file()
+    assert _transitions(run / state["replay"]) == state["step"]  # saved between two steps
     assert not (run / "summary.json").exists()  # stopped, not finished
     argv = _sb3_dqn_breakout_argv(out, state["step"] + 50, checkpoint_every=1_000_000)
     resumed = subprocess.run(argv, capture_output=True, text=True, timeout=300)
