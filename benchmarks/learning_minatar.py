@@ -108,8 +108,8 @@ SECONDS_PER_100K = {
     "psadpg": 1620,
     "dqn": 950,
     "psadpg-icl": 1100,
-    "sb3-dqn": 340,
-    "sb3-td3": 750,
+    "sb3-dqn": 350,
+    "sb3-td3": 1000,
 }
 
 
