@@ -727,6 +727,24 @@ def claims(
     return lines
 
 
+def eval_note(row: dict[str, Any]) -> str:
+    """The comment a table row gets when its evaluations are not of every seed at its budget.
+
+    >>> eval_note({"budget": 100000, "seeds": 3, "greedy": [1.0, 2.0], "eval_steps": [500000]})
+    ' <!-- evaluated at 500000; 2 of 3 seeds evaluated, the others mid-stage -->'
+    >>> eval_note({"budget": 100000, "seeds": 3, "greedy": [1.0, 2.0, 3.0], "eval_steps": [100000]})
+    ''
+    """
+    notes = []
+    if row["eval_steps"] and row["eval_steps"] != [row["budget"]]:
+        notes.append(f"evaluated at {','.join(map(str, row['eval_steps']))}")
+    if len(row["greedy"]) < row["seeds"]:
+        notes.append(
+            f"{len(row['greedy'])} of {row['seeds']} seeds evaluated, the others mid-stage"
+        )
+    return f" <!-- {'; '.join(notes)} -->" if notes else ""
+
+
 def report(
     rows: dict[tuple[str, str], dict[str, Any]], args: argparse.Namespace, timings: dict[str, float]
 ) -> str:
@@ -736,12 +754,10 @@ def report(
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for (game, learner), r in rows.items():
-        ev = ",".join(map(str, r["eval_steps"])) or "-"
         out.append(
             f"| {game} | {LABELS[learner]} | {r['seeds']} | {r['budget']} | {fmt(r['final'])} "
             f"| {fmt(r['greedy'])} | {fmt(r['sample'])} | {r['spread']:.2f} "
-            f"| {fmt(r['drop'])} |"
-            + ("" if ev == str(r["budget"]) else f" <!-- evaluated at {ev} -->")
+            f"| {fmt(r['drop'])} |" + eval_note(r)
         )
     cut = [
         f"{g} {LABELS[lrn]} {m} {n}"

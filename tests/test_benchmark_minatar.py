@@ -293,8 +293,21 @@ def test_the_plan_line_counts_only_the_parts_left_and_bounds_the_wall_time():
     assert line.startswith("[plan] 2 of 4 parts left to 500000 frames: about 2.5 h of one core")
     assert line.endswith("at least 2.0 h with --jobs 2")  # the longest part bounds it
     assert bench.plan_line([0.0], 100, 1).startswith("[plan] 0 of 1 parts left")
+
+
+def test_the_benchmark_docstring_examples_hold():
     flags = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
-    assert doctest.testmod(bench, optionflags=flags) == (0, 1)  # plan_line's example
+    assert doctest.testmod(bench, optionflags=flags) == (0, 3)  # plan_line's, eval_note's
+
+
+def test_a_table_row_says_which_evaluations_it_holds():
+    rows = {("Breakout", "sb3-td3"): _row([0.2, 0.3, 0.1], [0.5, 0.6, 0.4], budget=100_000)}
+    rows[("Breakout", "sb3-td3")] |= {"seeds": 3, "greedy": [0.0, 0.6], "sample": [0.3, 0.4]}
+    rows[("Breakout", "sb3-td3")] |= {"eval_steps": [100_000], "cut": {}}
+    args = argparse.Namespace(eval_episodes=10, full_budget=500_000)
+    (row,) = [line for line in bench.report(rows, args, {}).splitlines() if "SB3 TD3" in line]
+    assert "| 0.30 ± 0.30 | 0.35 ± 0.05 | 0.08 | 0.50 ± 0.08 |" in row  # greedy, sampled: 2 seeds
+    assert row.endswith(" <!-- 2 of 3 seeds evaluated, the others mid-stage -->")
 
 
 def test_jobs_below_one_is_refused(tmp_path):
