@@ -30,7 +30,9 @@ at once, each its own process with one torch thread (one per core), longest
 first, their output in ``OUT/logs/``. Ctrl-C or SIGTERM stops the benchmark
 with every run's checkpoint saved where it stopped (an SB3 run's between two
 steps). An SB3 checkpoint survives even SIGKILL: its state.json names the
-files written before it, each fsynced and moved into place atomically.
+files written before it, each fsynced and moved into place atomically. A
+child still running :data:`SAVE_GRACE_S` seconds after the interrupt is
+killed; its last checkpoint stands.
 
     python benchmarks/learning_minatar.py --frames 500000 --jobs 2   # everything, 2 cores
     python benchmarks/learning_minatar.py --games Breakout --learners psadpg dqn --frames 20000
@@ -272,18 +274,45 @@ def run_to_end(argv: list[str], **popen: Any) -> int:
         raise
 
 
-def wait_out(procs: list[subprocess.Popen[bytes]]) -> None:
+#: How long an interrupted child may take to save and exit before it is killed.
+SAVE_GRACE_S = 300.0
+
+
+def wait_out(procs: list[subprocess.Popen[bytes]], grace_s: float = SAVE_GRACE_S) -> None:
     """Send ``procs`` SIGINT and wait for them to save and exit, deaf to further interrupts.
 
     ``saei-train`` reports the first of several signals, so a SIGINT they also
-    got from the terminal does no harm.
+    got from the terminal does no harm. A child still running ``grace_s``
+    seconds later (hung) is killed, which loses nothing committed: every
+    checkpoint file is written atomically, so its last checkpoint stands.
+
+    Example:
+        >>> sleeper = [sys.executable, "-c", "import time; time.sleep(60)"]
+        >>> child = subprocess.Popen(sleeper, stderr=subprocess.DEVNULL)
+        >>> wait_out([child], grace_s=5.0)  # Python ends on SIGINT at once
+        >>> child.returncode != 0
+        True
     """
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, signal.SIG_IGN)
-    for proc in procs:
-        proc.send_signal(signal.SIGINT)
-    for proc in procs:
-        proc.wait()
+    previous = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
+    deadline = time.monotonic() + grace_s
+    try:
+        for proc in procs:
+            proc.send_signal(signal.SIGINT)
+        for proc in procs:
+            try:
+                proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+                print(
+                    f"[killed] pid {proc.pid} had not exited {grace_s:.0f} s after SIGINT; "
+                    "its last checkpoint stands",
+                    file=sys.stderr,
+                    flush=True,
+                )
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 # --- SB3 anchors ----------------------------------------------------------------

@@ -194,6 +194,26 @@ def test_sigterm_to_the_benchmark_lets_the_training_child_save_before_it_ends(tm
     assert saved.read_text() == "saved"  # subprocess.run would have killed it after 0.25 s
 
 
+def test_wait_out_kills_a_child_that_does_not_exit_within_the_grace_period(capsys):
+    import signal
+    import subprocess
+    import time
+
+    deaf = "import signal, sys, time; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+    deaf += "print('ready', flush=True); time.sleep(60)"
+    child = subprocess.Popen([sys.executable, "-c", deaf], stdout=subprocess.PIPE, text=True)
+    assert child.stdout.readline() == "ready\n"  # SIGINT is ignored from here on
+    before = signal.getsignal(signal.SIGINT)
+    start = time.monotonic()
+    bench.wait_out([child], grace_s=1.0)
+    assert time.monotonic() - start < 30
+    assert child.returncode == -signal.SIGKILL
+    err = capsys.readouterr().err
+    assert f"[killed] pid {child.pid} had not exited 1 s after SIGINT" in err
+    assert "its last checkpoint stands" in err
+    assert signal.getsignal(signal.SIGINT) is before  # the caller hears Ctrl-C again
+
+
 @pytest.mark.slow
 def test_jobs_runs_parts_in_parallel_child_processes_and_reports_them(tmp_path):
     import subprocess
