@@ -9,7 +9,10 @@ Parts (``--learners``), each learner's seeds batched in one process:
 - outside anchors, one process per seed, 3 seeds on Breakout and
   SpaceInvaders: ``sb3-dqn`` (SB3 DQN on the raw env, MinAtar's settings and
   network) and ``sb3-td3`` (SB3 TD3 through ``saei.SurrogateProbabilityEnv``
-  with ``OneHotReplayBuffer``, the same torso, optimiser and replay settings).
+  with ``OneHotReplayBuffer``, the same torso, optimiser and replay settings);
+- a probe, run only when named: ``sb3-sac``, SB3 SAC set up as ``sb3-td3``
+  (does an entropy-regularised learner escape the bounds TD3's actor
+  saturates at?).
 
 Every run goes to ``--frames`` frames (agent steps; MinAtar has no frame
 skip). Re-running the same command extends the same runs: unfinished or
@@ -70,7 +73,8 @@ from agents.loop import COMPILE_MODES  # noqa: E402
 
 GAMES = ("Breakout", "Asterix", "Freeway", "Seaquest", "SpaceInvaders")
 LEARNERS = ("psadpg", "dqn", "psadpg-icl", "sb3-dqn", "sb3-td3")
-SEEDS = {"psadpg": 5, "dqn": 5, "psadpg-icl": 3, "sb3-dqn": 3, "sb3-td3": 3}
+PROBES = ("sb3-sac",)  # beyond the issue's plan: only when named in --learners
+SEEDS = {"psadpg": 5, "dqn": 5, "psadpg-icl": 3, "sb3-dqn": 3, "sb3-td3": 3, "sb3-sac": 3}
 SB3_GAMES = ("Breakout", "SpaceInvaders")
 LABELS = {
     "psadpg": "PSADPG (one-hot)",
@@ -78,6 +82,7 @@ LABELS = {
     "psadpg-icl": "PSADPG + ICL",
     "sb3-dqn": "SB3 DQN",
     "sb3-td3": "SB3 TD3 + OneHotReplayBuffer",
+    "sb3-sac": "SB3 SAC + OneHotReplayBuffer",
 }
 WINDOW = 100  # episodes in the running mean
 
@@ -112,6 +117,7 @@ SECONDS_PER_100K = {
     "psadpg-icl": 1100,
     "sb3-dqn": 350,
     "sb3-td3": 1000,
+    "sb3-sac": 1300,  # a guess before its first run: TD3's, plus an actor update per step
 }
 
 
@@ -316,10 +322,21 @@ def wait_out(procs: list[subprocess.Popen[bytes]], grace_s: float = SAVE_GRACE_S
 
 
 # --- SB3 anchors ----------------------------------------------------------------
+def sb3_class(learner: str) -> Any:
+    """The SB3 algorithm class behind an ``sb3-*`` learner.
+
+    Example:
+        >>> sb3_class("sb3-sac").__name__
+        'SAC'
+    """
+    import stable_baselines3
+
+    return getattr(stable_baselines3, learner.removeprefix("sb3-").upper())
+
+
 def sb3_model(learner: str, game: str, seed: int) -> Any:
     import gymnasium as gym
     import torch
-    from stable_baselines3 import DQN, TD3
     from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
     import saei
@@ -364,14 +381,14 @@ def sb3_model(learner: str, game: str, seed: int) -> Any:
     }
     task = gym.wrappers.RecordEpisodeStatistics(make_task_env(env_id(game)))
     if learner == "sb3-dqn":
-        return DQN(
+        return sb3_class(learner)(
             "MlpPolicy",
             task,
             target_update_interval=o["target_update"],  # epsilon: train_sb3 sets the schedule
             max_grad_norm=1e10,  # MinAtar does not clip gradients
             **common,
         )
-    return TD3(
+    return sb3_class(learner)(
         "MlpPolicy",
         saei.SurrogateProbabilityEnv(task),
         replay_buffer_class=OneHotReplayBuffer,
@@ -411,7 +428,6 @@ def drop_uncommitted(run: Path, state: dict[str, Any]) -> None:
 
 
 def train_sb3(learner: str, game: str, seed: int, args: argparse.Namespace) -> float:
-    from stable_baselines3 import DQN, TD3
     from stable_baselines3.common.callbacks import BaseCallback
 
     (run,) = run_dirs(args.out, learner, game, [seed])
@@ -423,7 +439,7 @@ def train_sb3(learner: str, game: str, seed: int, args: argparse.Namespace) -> f
         fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         sys.exit(f"{run} is in use by another run of this benchmark")
-    cls = DQN if learner == "sb3-dqn" else TD3
+    cls = sb3_class(learner)
     state_path = run / "state.json"
     model = sb3_model(learner, game, seed)
     metrics = run / "metrics.csv"
@@ -564,7 +580,6 @@ def evaluate_run(learner: str, game: str, run: Path, episodes: int) -> dict[str,
 
 def _evaluate_sb3(learner: str, game: str, run: Path, episodes: int) -> dict[str, float]:
     import gymnasium as gym
-    from stable_baselines3 import DQN, TD3
 
     from agents.envs import make_task_env
     from saei.integrations.sb3 import evaluate_on_task
@@ -574,7 +589,7 @@ def _evaluate_sb3(learner: str, game: str, run: Path, episodes: int) -> dict[str
     committed = json.loads((run / "state.json").read_text())
     out = {}
     if learner == "sb3-dqn":
-        dqn = DQN.load(run / committed["model"], device="cpu")
+        dqn = sb3_class(learner).load(run / committed["model"], device="cpu")
         n_actions = gym.spaces.flatdim(task.action_space)  # Discrete(n): n
         for mode, eps in (("greedy", 0.0), ("sample", 0.1)):
             rng = np.random.default_rng(10_000)
@@ -592,11 +607,11 @@ def _evaluate_sb3(learner: str, game: str, run: Path, episodes: int) -> dict[str
                 returns.append(total)
             out[mode] = float(np.mean(returns))
         return out
-    td3 = TD3.load(run / committed["model"], device="cpu")
+    actor = sb3_class(learner).load(run / committed["model"], device="cpu")
     modes: tuple[Sampling, ...] = ("greedy", "sample")
     for mode in modes:
         out[mode] = float(
-            np.mean(evaluate_on_task(td3, task, episodes, sampling=mode, seed=10_000))
+            np.mean(evaluate_on_task(actor, task, episodes, sampling=mode, seed=10_000))
         )
     return out
 
@@ -819,7 +834,7 @@ def record_timing(path: Path, part: str, seconds: float) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--games", nargs="+", default=list(GAMES), choices=GAMES)
-    parser.add_argument("--learners", nargs="+", default=list(LEARNERS), choices=LEARNERS)
+    parser.add_argument("--learners", nargs="+", default=list(LEARNERS), choices=LEARNERS + PROBES)
     parser.add_argument("--seeds", type=int, nargs="+", help="override every learner's seeds")
     parser.add_argument("--frames", type=int, default=500_000)
     parser.add_argument("--full-budget", type=int, default=500_000, help="the claims' budget")

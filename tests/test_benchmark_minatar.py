@@ -317,7 +317,8 @@ def test_the_plan_line_counts_only_the_parts_left_and_bounds_the_wall_time():
 
 def test_the_benchmark_docstring_examples_hold():
     flags = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
-    assert doctest.testmod(bench, optionflags=flags) == (0, 3)  # plan_line's, eval_note's
+    # plan_line's, eval_note's, wait_out's, sb3_class's
+    assert doctest.testmod(bench, optionflags=flags) == (0, 8)
 
 
 def test_a_table_row_says_which_evaluations_it_holds():
@@ -338,9 +339,11 @@ def test_jobs_below_one_is_refused(tmp_path):
     assert done.returncode == 2 and "--jobs must be at least 1, got 0" in done.stderr
 
 
-def _sb3_dqn_breakout_argv(out: Path, frames: int, checkpoint_every: int) -> list[str]:
-    """The benchmark on SB3 DQN, Breakout, seed 0, one evaluation episode, no report."""
-    argv = [sys.executable, str(_PATH), "--games", "Breakout", "--learners", "sb3-dqn"]
+def _sb3_dqn_breakout_argv(
+    out: Path, frames: int, checkpoint_every: int, learner: str = "sb3-dqn"
+) -> list[str]:
+    """The benchmark on an SB3 learner, Breakout, seed 0, one evaluation episode, no report."""
+    argv = [sys.executable, str(_PATH), "--games", "Breakout", "--learners", learner]
     argv += ["--seeds", "0", "--frames", str(frames), "--checkpoint-every", str(checkpoint_every)]
     return [*argv, "--eval-episodes", "1", "--out", str(out), "--no-report"]
 
@@ -434,3 +437,41 @@ def test_sigterm_stops_an_sb3_run_saved_between_two_steps(tmp_path):
     resumed = subprocess.run(argv, capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
     assert json.loads((run / "summary.json").read_text())["total_steps"] == state["step"] + 50
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("learner", ["sb3-td3", "sb3-sac"])
+def test_the_surrogate_sb3_learners_train_resume_and_evaluate_through_the_wrapper(
+    tmp_path, learner
+):
+    import subprocess
+
+    pytest.importorskip("minatar")
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "bench"
+    for frames in (200, 300):  # the second call resumes the first's checkpoint
+        argv = _sb3_dqn_breakout_argv(out, frames, checkpoint_every=100, learner=learner)
+        done = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr[-3000:]
+    (run,) = bench.run_dirs(out, learner, "Breakout", [0])
+    assert json.loads((run / "summary.json").read_text())["total_steps"] == 300
+    assert _transitions(run / "replay-300.pkl") == 300
+    assert bench.sb3_class(learner).load(run / "model-300.zip").num_timesteps == 300
+    evaluation = json.loads((run / "bench_eval.json").read_text())
+    assert evaluation["step"] == 300 and {"greedy", "sample"} <= set(evaluation)
+    assert all(r >= 0.0 for r in (evaluation["greedy"], evaluation["sample"]))  # Breakout scores
+
+
+def test_probes_run_only_when_named(tmp_path):
+    import subprocess
+
+    def plan_line(*learners):
+        argv = [sys.executable, str(_PATH), "--report-only", "--games", "Breakout"]
+        argv += ["--out", str(tmp_path), *(["--learners", *learners] if learners else [])]
+        done = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr[-3000:]
+        return next(line for line in done.stdout.splitlines() if line.startswith("[plan]"))
+
+    assert "sb3-sac" in bench.PROBES and "sb3-sac" not in bench.LEARNERS
+    assert plan_line().startswith("[plan] 9 of 9 parts")  # 3 batched parts + 2 x 3 SB3 seeds
+    assert plan_line("sb3-sac").startswith("[plan] 3 of 3 parts")  # one per seed
