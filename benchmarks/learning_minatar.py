@@ -11,8 +11,8 @@ Parts (``--learners``), each learner's seeds batched in one process:
   network) and ``sb3-td3`` (SB3 TD3 through ``saei.SurrogateProbabilityEnv``
   with ``OneHotReplayBuffer``, the same torso, optimiser and replay settings);
 - a probe, run only when named: ``sb3-sac``, SB3 SAC set up as ``sb3-td3``
-  (does an entropy-regularised learner escape the bounds TD3's actor
-  saturates at?).
+  (its entropy coefficient learned by Adam from 1, SB3's default): does an
+  entropy-regularised learner escape the bounds TD3's actor saturates at?
 
 Every run goes to ``--frames`` frames (agent steps; MinAtar has no frame
 skip). Re-running the same command extends the same runs: unfinished or
@@ -34,8 +34,8 @@ first, their output in ``OUT/logs/``. Ctrl-C or SIGTERM stops the benchmark
 with every run's checkpoint saved where it stopped (an SB3 run's between two
 steps). An SB3 checkpoint survives even SIGKILL: its state.json names the
 files written before it, each fsynced and moved into place atomically. A
-child still running :data:`SAVE_GRACE_S` seconds after the interrupt is
-killed; its last checkpoint stands.
+part still running :data:`SAVE_GRACE_S` seconds after the interrupt (hung)
+is killed with the processes it started; its last checkpoint stands.
 
     python benchmarks/learning_minatar.py --frames 500000 --jobs 2   # everything, 2 cores
     python benchmarks/learning_minatar.py --games Breakout --learners psadpg dqn --frames 20000
@@ -202,8 +202,10 @@ def run_parallel(parts: list[Part], args: argparse.Namespace) -> list[Part]:
     """Run ``parts`` as ``--jobs`` child invocations at a time, longest first; the failed ones.
 
     Each child is this script on one part (``--no-report``), its output in
-    ``OUT/logs/``. On Ctrl-C or SIGTERM every running child gets SIGINT and is
-    waited for (each saves its checkpoints where it stopped).
+    ``OUT/logs/``, in a process group of its own with its ``saei-train``. On
+    Ctrl-C or SIGTERM every running child gets SIGINT (once: the terminal's
+    reaches this process only) and is waited for (each saves its checkpoints
+    where it stopped).
     """
     logs = args.out / "logs"
     logs.mkdir(parents=True, exist_ok=True)
@@ -221,8 +223,10 @@ def run_parallel(parts: list[Part], args: argparse.Namespace) -> list[Part]:
                 argv += ["--checkpoint-every", str(args.checkpoint_every)]
                 argv += ["--eval-episodes", str(args.eval_episodes), "--compile", args.compile]
                 argv += ["--out", str(args.out)]
-                with open(log, "ab") as fh:
-                    running[part] = subprocess.Popen(argv, stdout=fh, stderr=subprocess.STDOUT)
+                with open(log, "ab") as fh:  # its own process group: see wait_out
+                    running[part] = subprocess.Popen(
+                        argv, stdout=fh, stderr=subprocess.STDOUT, process_group=0
+                    )
                 print(f"[start] {part.name()} -> {log}", flush=True)
             time.sleep(1.0)
             for part, proc in list(running.items()):
@@ -284,23 +288,19 @@ def run_to_end(argv: list[str], **popen: Any) -> int:
 SAVE_GRACE_S = 300.0
 
 
-def wait_out(procs: list[subprocess.Popen[bytes]], grace_s: float = SAVE_GRACE_S) -> None:
+def wait_out(procs: list[subprocess.Popen[bytes]], grace_s: float | None = None) -> None:
     """Send ``procs`` SIGINT and wait for them to save and exit, deaf to further interrupts.
 
-    ``saei-train`` reports the first of several signals, so a SIGINT they also
-    got from the terminal does no harm. A child still running ``grace_s``
-    seconds later (hung) is killed, which loses nothing committed: every
-    checkpoint file is written atomically, so its last checkpoint stands.
-
-    Example:
-        >>> sleeper = [sys.executable, "-c", "import time; time.sleep(60)"]
-        >>> child = subprocess.Popen(sleeper, stderr=subprocess.DEVNULL)
-        >>> wait_out([child], grace_s=5.0)  # Python ends on SIGINT at once
-        >>> child.returncode != 0
-        True
+    ``saei-train`` reports the first of several signals, so a SIGINT it also
+    got from the terminal does no harm. Whatever is still running ``grace_s``
+    seconds later (default :data:`SAVE_GRACE_S`; hung) is killed with its
+    process group, when it leads one (``run_parallel``'s children and their
+    ``saei-train``), so nothing is left behind. That loses nothing committed:
+    every checkpoint file is written atomically, so the last one stands.
     """
     previous = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
-    deadline = time.monotonic() + grace_s
+    grace = SAVE_GRACE_S if grace_s is None else grace_s
+    deadline = time.monotonic() + grace
     try:
         for proc in procs:
             proc.send_signal(signal.SIGINT)
@@ -308,10 +308,14 @@ def wait_out(procs: list[subprocess.Popen[bytes]], grace_s: float = SAVE_GRACE_S
             try:
                 proc.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
-                proc.kill()
+                with contextlib.suppress(ProcessLookupError):
+                    if os.getpgid(proc.pid) == proc.pid:
+                        os.killpg(proc.pid, signal.SIGKILL)
+                    else:
+                        proc.kill()
                 proc.wait()
                 print(
-                    f"[killed] pid {proc.pid} had not exited {grace_s:.0f} s after SIGINT; "
+                    f"[killed] pid {proc.pid} had not exited {grace:.0f} s after SIGINT; "
                     "its last checkpoint stands",
                     file=sys.stderr,
                     flush=True,
@@ -607,11 +611,11 @@ def _evaluate_sb3(learner: str, game: str, run: Path, episodes: int) -> dict[str
                 returns.append(total)
             out[mode] = float(np.mean(returns))
         return out
-    actor = sb3_class(learner).load(run / committed["model"], device="cpu")
+    model = sb3_class(learner).load(run / committed["model"], device="cpu")
     modes: tuple[Sampling, ...] = ("greedy", "sample")
     for mode in modes:
         out[mode] = float(
-            np.mean(evaluate_on_task(actor, task, episodes, sampling=mode, seed=10_000))
+            np.mean(evaluate_on_task(model, task, episodes, sampling=mode, seed=10_000))
         )
     return out
 

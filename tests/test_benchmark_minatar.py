@@ -194,24 +194,72 @@ def test_sigterm_to_the_benchmark_lets_the_training_child_save_before_it_ends(tm
     assert saved.read_text() == "saved"  # subprocess.run would have killed it after 0.25 s
 
 
-def test_wait_out_kills_a_child_that_does_not_exit_within_the_grace_period(capsys):
-    import signal
+_HEARS_SIGINT = """
+import signal, time
+signal.signal(signal.SIGINT, signal.default_int_handler)  # even if started with it ignored
+print("ready", flush=True)
+time.sleep(60)
+"""
+
+_DEAF_WITH_A_DEAF_CHILD = """
+import signal, subprocess, sys, time
+signal.signal(signal.SIGINT, signal.SIG_IGN)  # inherited by the grandchild
+grandchild = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+print(grandchild.pid, flush=True)
+time.sleep(60)
+"""
+
+
+def _started(script, **popen):
+    """A Python child running ``script``, once it has printed its first line; that line."""
     import subprocess
+
+    child = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, **popen)
+    line = child.stdout.readline().decode().strip()
+    child.stdout.close()
+    return child, line
+
+
+def _running(pid):
+    """Whether ``pid`` is a live process (a zombie no reaper collected counts as ended)."""
+    stat = Path(f"/proc/{pid}/stat")
+    return stat.exists() and stat.read_text().rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def test_wait_out_lets_a_child_that_hears_sigint_end_by_it(capsys):
+    import signal
     import time
 
-    deaf = "import signal, sys, time; signal.signal(signal.SIGINT, signal.SIG_IGN); "
-    deaf += "print('ready', flush=True); time.sleep(60)"
-    child = subprocess.Popen([sys.executable, "-c", deaf], stdout=subprocess.PIPE, text=True)
-    assert child.stdout.readline() == "ready\n"  # SIGINT is ignored from here on
-    before = signal.getsignal(signal.SIGINT)
+    child, line = _started(_HEARS_SIGINT)
+    assert line == "ready"
     start = time.monotonic()
-    bench.wait_out([child], grace_s=1.0)
-    assert time.monotonic() - start < 30
-    assert child.returncode == -signal.SIGKILL
+    bench.wait_out([child], grace_s=30.0)
+    assert time.monotonic() - start < 15  # it ended on SIGINT, not at the grace
+    assert child.returncode == -signal.SIGINT
+    assert "[killed]" not in capsys.readouterr().err
+
+
+def test_wait_out_kills_hung_children_and_their_process_groups_within_one_grace(capsys):
+    import signal
+    import time
+
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    hung = [_started(_DEAF_WITH_A_DEAF_CHILD, process_group=0) for _ in range(2)]
+    grandchildren = [int(line) for _, line in hung]
+    assert all(_running(pid) for pid in grandchildren)
+    start = time.monotonic()
+    bench.wait_out([child for child, _ in hung], grace_s=2.0)
+    assert time.monotonic() - start < 10  # one grace for all, not one each
+    assert [child.returncode for child, _ in hung] == [-signal.SIGKILL] * 2
+    deadline = time.monotonic() + 10
+    while any(map(_running, grandchildren)) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(map(_running, grandchildren))  # killed with their parent's group
     err = capsys.readouterr().err
-    assert f"[killed] pid {child.pid} had not exited 1 s after SIGINT" in err
+    for child, _ in hung:
+        assert f"[killed] pid {child.pid} had not exited 2 s after SIGINT" in err
     assert "its last checkpoint stands" in err
-    assert signal.getsignal(signal.SIGINT) is before  # the caller hears Ctrl-C again
+    assert {sig: signal.getsignal(sig) for sig in handlers} == handlers  # Ctrl-C heard again
 
 
 @pytest.mark.slow
@@ -316,9 +364,9 @@ def test_the_plan_line_counts_only_the_parts_left_and_bounds_the_wall_time():
 
 
 def test_the_benchmark_docstring_examples_hold():
+    pytest.importorskip("stable_baselines3")  # sb3_class's
     flags = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
-    # plan_line's, eval_note's, wait_out's, sb3_class's
-    assert doctest.testmod(bench, optionflags=flags) == (0, 8)
+    assert doctest.testmod(bench, optionflags=flags) == (0, 4)  # plan_line, eval_note, sb3_class
 
 
 def test_a_table_row_says_which_evaluations_it_holds():
@@ -439,27 +487,51 @@ def test_sigterm_stops_an_sb3_run_saved_between_two_steps(tmp_path):
     assert json.loads((run / "summary.json").read_text())["total_steps"] == state["step"] + 50
 
 
+@pytest.fixture
+def one_torch_thread():
+    """One torch thread, as the benchmark's main() sets: more crawl on a busy machine."""
+    torch = pytest.importorskip("torch")
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("learner", ["sb3-td3", "sb3-sac"])
 def test_the_surrogate_sb3_learners_train_resume_and_evaluate_through_the_wrapper(
-    tmp_path, learner
+    tmp_path, monkeypatch, one_torch_thread, learner
 ):
-    import subprocess
+    """In-process, learning from step 100 (MinAtar's 5000 is out of reach here): one update
+    per step after it, none lost or repeated by the resume, a learned entropy coefficient."""
+    import argparse
 
     pytest.importorskip("minatar")
     pytest.importorskip("stable_baselines3")
-    out = tmp_path / "bench"
+    make = bench.sb3_model
+
+    def learning_early(*a):
+        model = make(*a)
+        model.learning_starts = 100  # saved with the model, so the resume keeps it
+        return model
+
+    monkeypatch.setattr(bench, "sb3_model", learning_early)
+    args = argparse.Namespace(out=tmp_path, checkpoint_every=100)
     for frames in (200, 300):  # the second call resumes the first's checkpoint
-        argv = _sb3_dqn_breakout_argv(out, frames, checkpoint_every=100, learner=learner)
-        done = subprocess.run(argv, capture_output=True, text=True, timeout=300)
-        assert done.returncode == 0, done.stderr[-3000:]
-    (run,) = bench.run_dirs(out, learner, "Breakout", [0])
+        args.frames = frames
+        assert bench.train_sb3(learner, "Breakout", 0, args) > 0
+    (run,) = bench.run_dirs(tmp_path, learner, "Breakout", [0])
     assert json.loads((run / "summary.json").read_text())["total_steps"] == 300
     assert _transitions(run / "replay-300.pkl") == 300
-    assert bench.sb3_class(learner).load(run / "model-300.zip").num_timesteps == 300
-    evaluation = json.loads((run / "bench_eval.json").read_text())
-    assert evaluation["step"] == 300 and {"greedy", "sample"} <= set(evaluation)
-    assert all(r >= 0.0 for r in (evaluation["greedy"], evaluation["sample"]))  # Breakout scores
+    model = bench.sb3_class(learner).load(run / "model-300.zip")
+    assert model.num_timesteps == 300
+    assert model._n_updates == 200  # steps 101 to 300, one update each
+    if learner == "sb3-sac":
+        assert float(model.log_ent_coef.detach()) < 0.0  # alpha learned down from 1
+    evaluation = bench.evaluate_run(learner, "Breakout", run, episodes=2)
+    assert evaluation["step"] == 300 and evaluation["episodes"] == 2
+    assert json.loads((run / "bench_eval.json").read_text()) == evaluation
+    assert {"greedy", "sample"} <= set(evaluation)
 
 
 def test_probes_run_only_when_named(tmp_path):
