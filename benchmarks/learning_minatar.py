@@ -117,7 +117,7 @@ SECONDS_PER_100K = {
     "psadpg-icl": 1100,
     "sb3-dqn": 350,
     "sb3-td3": 1000,
-    "sb3-sac": 1300,  # a guess before its first run: TD3's, plus an actor update per step
+    "sb3-sac": 1100,  # 0 -> 100000 on Breakout: 1076 to 1534 s, 3 to 4 processes on 2 cores
 }
 
 
