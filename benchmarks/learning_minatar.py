@@ -591,9 +591,9 @@ def _evaluate_sb3(learner: str, game: str, run: Path, episodes: int) -> dict[str
 
     task = gym.wrappers.TimeLimit(make_task_env(env_id(game)), EVAL_MAX_STEPS)
     committed = json.loads((run / "state.json").read_text())
+    model = sb3_class(learner).load(run / committed["model"], device="cpu")
     out = {}
     if learner == "sb3-dqn":
-        dqn = sb3_class(learner).load(run / committed["model"], device="cpu")
         n_actions = gym.spaces.flatdim(task.action_space)  # Discrete(n): n
         for mode, eps in (("greedy", 0.0), ("sample", 0.1)):
             rng = np.random.default_rng(10_000)
@@ -605,13 +605,12 @@ def _evaluate_sb3(learner: str, game: str, run: Path, episodes: int) -> dict[str
                     if rng.random() < eps:
                         a = int(rng.integers(n_actions))
                     else:
-                        a = int(dqn.predict(obs, deterministic=True)[0])
+                        a = int(model.predict(obs, deterministic=True)[0])
                     obs, r, term, trunc, _ = task.step(a)
                     total, done = total + float(r), term or trunc
                 returns.append(total)
             out[mode] = float(np.mean(returns))
         return out
-    model = sb3_class(learner).load(run / committed["model"], device="cpu")
     modes: tuple[Sampling, ...] = ("greedy", "sample")
     for mode in modes:
         out[mode] = float(

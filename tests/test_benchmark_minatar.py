@@ -387,11 +387,9 @@ def test_jobs_below_one_is_refused(tmp_path):
     assert done.returncode == 2 and "--jobs must be at least 1, got 0" in done.stderr
 
 
-def _sb3_dqn_breakout_argv(
-    out: Path, frames: int, checkpoint_every: int, learner: str = "sb3-dqn"
-) -> list[str]:
-    """The benchmark on an SB3 learner, Breakout, seed 0, one evaluation episode, no report."""
-    argv = [sys.executable, str(_PATH), "--games", "Breakout", "--learners", learner]
+def _sb3_dqn_breakout_argv(out: Path, frames: int, checkpoint_every: int) -> list[str]:
+    """The benchmark on SB3 DQN, Breakout, seed 0, one evaluation episode, no report."""
+    argv = [sys.executable, str(_PATH), "--games", "Breakout", "--learners", "sb3-dqn"]
     argv += ["--seeds", "0", "--frames", str(frames), "--checkpoint-every", str(checkpoint_every)]
     return [*argv, "--eval-episodes", "1", "--out", str(out), "--no-report"]
 
