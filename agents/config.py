@@ -22,7 +22,9 @@ channels and a 128-unit layer, centered RMSProp, Huber loss.
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import math
+import re
 from dataclasses import dataclass
 from typing import Any, Literal, get_args
 
@@ -31,12 +33,10 @@ class ConfigError(ValueError):
     """A setting is unknown or out of range (one line naming it)."""
 
 
-Algorithm = Literal["psadpg", "dqn"]
 CriticKind = Literal["expected", "concat", "concat-linear"]
 Store = Literal["onehot", "probs", "interpolated"]
 Loss = Literal["mse", "huber"]
 Optimizer = Literal["adam", "rmsprop"]
-ALGORITHMS: tuple[str, ...] = get_args(Algorithm)
 CRITICS: tuple[str, ...] = get_args(CriticKind)
 STORES: tuple[str, ...] = get_args(Store)
 LOSSES: tuple[str, ...] = get_args(Loss)
@@ -230,7 +230,48 @@ class DQNConfig(CommonConfig):
     dueling: bool = False
 
 
-CONFIGS: dict[str, type[CommonConfig]] = {"psadpg": PSADPGConfig, "dqn": DQNConfig}
+@dataclass(frozen=True)
+class AlgorithmSpec:
+    """One registered algorithm: its config class and its agent class.
+
+    The agent is named as ``"module:Class"`` and imported on first use, so this
+    module (and everything that only reads configs) stays free of torch.
+
+    Example:
+        >>> REGISTRY["dqn"].agent_class().__name__
+        'DQN'
+    """
+
+    config: type[CommonConfig]
+    agent: str
+
+    def agent_class(self) -> type[Any]:
+        """The agent class, imported now."""
+        module, name = self.agent.split(":")
+        return getattr(importlib.import_module(module), name)  # type: ignore[no-any-return]
+
+
+#: The one registry of algorithms: the CLI, the loop, the plots and the benchmarks read it.
+REGISTRY: dict[str, AlgorithmSpec] = {
+    "psadpg": AlgorithmSpec(PSADPGConfig, "agents.psadpg:PSADPG"),
+    "dqn": AlgorithmSpec(DQNConfig, "agents.dqn:DQN"),
+}
+CONFIGS: dict[str, type[CommonConfig]] = {name: spec.config for name, spec in REGISTRY.items()}
+ALGORITHMS: tuple[str, ...] = tuple(REGISTRY)
+#: A run directory's name, ``ALGO-ENV-seedS`` (``/`` in env ids becomes ``-``).
+RUN_NAME = re.compile(rf"^(?P<algo>{'|'.join(REGISTRY)})-(?P<env>.+)-seed(?P<seed>\d+)$")
+
+
+def run_name(algo: str, env_id: str, seed: int) -> str:
+    """The name of ``algo``'s run directory for ``env_id`` and ``seed`` (see :data:`RUN_NAME`).
+
+    Example:
+        >>> run_name("psadpg", "ALE/Amidar-v5", 0)
+        'psadpg-ALE-Amidar-v5-seed0'
+        >>> RUN_NAME.match(run_name("dqn", "MinAtar/Breakout-v1", 3))["env"]
+        'MinAtar-Breakout-v1'
+    """
+    return f"{algo}-{env_id.replace('/', '-')}-seed{seed}"
 
 
 def atari_overrides() -> dict[str, Any]:
@@ -327,6 +368,11 @@ def config_fields(algo: str) -> list[dataclasses.Field[Any]]:
 
 __all__ = [
     "ALGORITHMS",
+    "CONFIGS",
+    "REGISTRY",
+    "RUN_NAME",
+    "AlgorithmSpec",
+    "run_name",
     "OPTIMIZERS",
     "CommonConfig",
     "ConfigError",

@@ -43,7 +43,7 @@ from agents.checkpoint import (
     unpickle_env,
     versions,
 )
-from agents.config import CommonConfig, ConfigError
+from agents.config import REGISTRY, CommonConfig, ConfigError
 from agents.envs import is_atari, make_seed_envs, make_task_env, step_info, vectorize
 from agents.metrics import MetricsLog
 from agents.networks import is_image_space
@@ -107,12 +107,8 @@ def make_agent(
         >>> make_agent("dqn", make_config("dqn"), [0, 1], make_task_env("Acrobot-v1")).k
         2
     """
-    from agents.dqn import DQN
-    from agents.psadpg import PSADPG
-
-    classes: dict[str, type[Agent]] = {"psadpg": PSADPG, "dqn": DQN}
     space = env.action_space
-    return classes[algo](
+    return REGISTRY[algo].agent_class()(  # type: ignore[no-any-return]
         cfg,
         seeds,
         env.observation_space,

@@ -59,7 +59,6 @@ import io
 import json
 import math
 import os
-import re
 import sys
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -68,6 +67,8 @@ from typing import Any, Literal, NoReturn, get_args
 
 import numpy as np
 from numpy.typing import NDArray
+
+from agents.config import RUN_NAME
 
 __all__ = [
     "DEFAULT_NAME",
@@ -94,7 +95,6 @@ BAND_TITLES = {
 DEFAULT_NAME = "learning_curves.png"
 """The file written when ``--out`` is omitted or names an existing directory."""
 GRID_POINTS = 200
-_RUN_NAME = re.compile(r"^(?P<algo>psadpg|dqn)-(?P<env>.+)-seed(?P<seed>\d+)$")
 
 Curve = tuple[NDArray[np.float64], NDArray[np.float64]]
 
@@ -252,7 +252,7 @@ def _metadata(run_dir: Path) -> tuple[str | None, str | None, int | None, str, s
                 _variant(algo, cfg),
                 None,
             )
-    m = _RUN_NAME.match(run_dir.resolve().name)
+    m = RUN_NAME.match(run_dir.resolve().name)
     if m:
         algo = m["algo"]
         return algo, m["env"], int(m["seed"]), _variant(algo, None), note

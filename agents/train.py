@@ -47,6 +47,7 @@ from agents.config import (
     config_fields,
     make_config,
     minatar_overrides,
+    run_name,
 )
 from agents.envs import ActionSpaceError, EnvSpecError, is_atari, is_minatar
 from agents.loop import COMPILE_MODES, DEVICES, DeviceError, Interrupted, Trainer
@@ -131,7 +132,7 @@ def default_out(algo: str, env_id: str, seed: int, parent: Path = Path("runs")) 
         >>> default_out("psadpg", "ALE/Amidar-v5", 0).as_posix()
         'runs/psadpg-ALE-Amidar-v5-seed0'
     """
-    return parent / f"{algo}-{env_id.replace('/', '-')}-seed{seed}"
+    return parent / run_name(algo, env_id, seed)
 
 
 def run_dirs(algo: str, env_id: str, seeds: list[int], out: Path | None, many: bool) -> list[Path]:
