@@ -1,0 +1,204 @@
+"""SB3 policies made for the simplex: actors on the simplex, critics exact for the surrogate."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+
+import saei
+from saei.simplex import normalize
+
+sb3 = pytest.importorskip("saei.integrations.sb3_simplex")
+from stable_baselines3 import SAC, TD3  # noqa: E402
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor  # noqa: E402
+
+from saei.integrations.sb3 import OneHotReplayBuffer  # noqa: E402
+
+SimplexBlocks = sb3.SimplexBlocks
+SimplexCritic = sb3.SimplexCritic
+SimplexFloorNoise = sb3.SimplexFloorNoise
+SimplexSACPolicy = sb3.SimplexSACPolicy
+SimplexTD3Policy = sb3.SimplexTD3Policy
+
+COMPOSITE = spaces.Tuple(
+    [spaces.Discrete(3), spaces.MultiBinary(2), spaces.Box(-2.0, 2.0, (2,), np.float32)]
+)
+
+
+class OneState(gym.Env[np.ndarray, np.ndarray]):
+    """A two-feature observation and a given surrogate action space; reward 0."""
+
+    observation_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    def __init__(self, action_space: spaces.Space) -> None:
+        self.action_space = action_space
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return np.zeros(2, np.float32), {}
+
+    def step(self, action):
+        return np.zeros(2, np.float32), 0.0, False, False, {}
+
+
+def policy_for(task_space: spaces.Space, cls=SimplexTD3Policy, **kwargs):
+    surrogate = saei.SurrogateProbabilityEnv(OneState(task_space)).action_space
+    model = (TD3 if cls is SimplexTD3Policy else SAC)(
+        cls,
+        OneState(surrogate),
+        policy_kwargs={"task_action_space": task_space, "net_arch": [16], **kwargs},
+        seed=0,
+        device="cpu",
+    )
+    return model.policy
+
+
+@pytest.mark.parametrize(
+    "task_space", [spaces.Discrete(4), spaces.MultiDiscrete([2, 3]), COMPOSITE]
+)
+def test_the_actor_acts_on_the_simplex_inside_the_envs_box(task_space):
+    policy = policy_for(task_space)
+    blocks = SimplexBlocks.from_space(task_space)
+    obs = th.randn(64, 2) * 5
+    with th.no_grad():
+        p = policy.unscale_action(policy.actor(obs).numpy())  # what the env receives
+    assert np.all(p >= policy.action_space.low - 1e-6)
+    assert np.all(p <= policy.action_space.high + 1e-6)
+    for block in blocks.simplex:
+        np.testing.assert_allclose(p[:, block].sum(axis=1), 1.0, atol=1e-5)
+
+
+def _random_scaled(blocks: SimplexBlocks, rng: np.random.Generator, n: int) -> th.Tensor:
+    x = rng.uniform(0.0, 1.0, (n, blocks.size))
+    for block in blocks.simplex:
+        x[:, block] = rng.dirichlet(np.ones(block.stop - block.start), n)
+    return th.as_tensor(2.0 * x - 1.0, dtype=th.float32)
+
+
+@pytest.mark.parametrize(
+    "task_space", [spaces.Discrete(4), spaces.MultiDiscrete([2, 3]), COMPOSITE]
+)
+def test_the_critic_is_linear_along_segments_of_each_simplex_block(task_space):
+    policy = policy_for(task_space)
+    blocks = SimplexBlocks.from_space(task_space)
+    rng = np.random.default_rng(0)
+    obs = th.randn(32, 2)
+    a, b = _random_scaled(blocks, rng, 32), _random_scaled(blocks, rng, 32)
+    for block in blocks.simplex:  # move one block from a's to b's, the others held at a's
+        end = a.clone()
+        end[:, block] = b[:, block]
+        for lam in (0.25, 0.5, 0.9):
+            mid = a.clone()
+            mid[:, block] = lam * a[:, block] + (1 - lam) * end[:, block]
+            with th.no_grad():
+                q_a, q_end, q_mid = (policy.critic(obs, x) for x in (a, end, mid))
+            for qa, qe, qm in zip(q_a, q_end, q_mid, strict=True):
+                th.testing.assert_close(qm, lam * qa + (1 - lam) * qe, atol=1e-5, rtol=1e-5)
+
+
+def test_at_a_one_hot_action_the_critic_reads_that_actions_entry_of_its_table():
+    policy = policy_for(spaces.Discrete(3))
+    critic = policy.critic
+    obs = th.randn(5, 2)
+    with th.no_grad():
+        table = critic.q_networks[0](critic.extract_features(obs, critic.features_extractor))
+        for action in range(3):
+            onehot = -th.ones(5, 3)
+            onehot[:, action] = 1.0  # SB3's scaled one-hot, as OneHotReplayBuffer stores it
+            th.testing.assert_close(critic(obs, onehot)[0][:, 0], table[:, action])
+
+
+def test_the_critic_normalises_the_action_as_the_env_does():
+    blocks = SimplexBlocks.from_space(spaces.Discrete(4))
+    rng = np.random.default_rng(1)
+    x = rng.uniform(-0.5, 1.0, (200, 4))
+    x[:3] = [[0.0, 0.0, 0.0, 0.0], [-1.0, -0.2, -0.3, 0.0], [0.0, 0.0, 0.0, 1e-7]]
+    got = blocks.factors(th.as_tensor(x))[0].numpy()
+    np.testing.assert_allclose(got, normalize(x), atol=1e-12)
+
+
+def test_sac_critic_reads_the_normalised_gaussian_action():
+    policy = policy_for(spaces.Discrete(3), cls=SimplexSACPolicy)
+    obs = th.randn(4, 2)
+    scaled = th.tensor([[0.0, 0.0, -1.0]] * 4)  # [0.5, 0.5, 0] on [0, 1]: sums to 1 already
+    doubled = th.tensor([[1.0, 1.0, -1.0]] * 4)  # [1, 1, 0]: the env normalises to the same
+    with th.no_grad():
+        th.testing.assert_close(policy.critic(obs, scaled), policy.critic(obs, doubled))
+
+
+def test_entropy_bonus_enters_only_the_actors_objective():
+    policy = policy_for(spaces.Discrete(2), ent_coef=0.5)
+    critic = policy.critic
+    obs = th.randn(3, 2)
+    uniform = th.zeros(3, 2)  # scaled (0.5, 0.5)
+    with th.no_grad():
+        q = critic(obs, uniform)[0]
+        th.testing.assert_close(critic.q1_forward(obs, uniform), q + 0.5 * np.log(2.0))
+
+
+class TinyTorso(BaseFeaturesExtractor):
+    """A user's own features extractor (as MinAtar's conv torso would be)."""
+
+    def __init__(self, observation_space: spaces.Box) -> None:
+        super().__init__(observation_space, features_dim=8)
+        self.net = th.nn.Sequential(th.nn.Linear(4, 8), th.nn.ReLU())
+
+    def forward(self, obs: th.Tensor) -> th.Tensor:
+        return self.net(obs)
+
+
+@pytest.mark.parametrize("algo, cls", [(TD3, SimplexTD3Policy), (SAC, SimplexSACPolicy)])
+def test_both_policies_train_with_one_hot_replay_and_a_custom_torso_and_reload(algo, cls, tmp_path):
+    env = saei.make("CartPole-v1")
+    model = algo(
+        cls,
+        env,
+        replay_buffer_class=OneHotReplayBuffer,
+        learning_starts=32,
+        batch_size=16,
+        policy_kwargs={"features_extractor_class": TinyTorso, "net_arch": [8]},
+        seed=0,
+        device="cpu",
+    ).learn(80)
+    stored = model.replay_buffer.actions[: model.replay_buffer.pos, 0]
+    assert set(np.unique(stored)) <= {-1.0, 1.0}  # one-hot corners, not p
+    model.save(tmp_path / "m.zip")
+    loaded = algo.load(tmp_path / "m.zip", device="cpu")
+    obs = env.reset(seed=3)[0]
+    np.testing.assert_array_equal(
+        model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0]
+    )
+
+
+def test_floor_noise_anneals_and_mixes_with_uniform_through_the_env():
+    task = spaces.Discrete(3)
+    env = saei.SurrogateProbabilityEnv(OneState(task))
+    noise = SimplexFloorNoise(env.action_space, eps_start=0.3, eps_end=0.0, steps=2)
+    p = np.array([0.2, 0.8, 0.0])
+    scaled = np.clip(2 * p - 1 + noise(), -1, 1)  # what SB3 does with the noise
+    env.reset(seed=0)
+    probs = env.step(((scaled + 1) / 2).astype(np.float32))[4]["action_probs"]
+    np.testing.assert_allclose(probs, 0.7 * p + 0.3 / 3, atol=1e-6)
+    assert noise.eps == pytest.approx(0.15)
+    noise()
+    assert noise.eps == 0.0 and not noise().any()
+
+
+def test_bad_settings_are_refused_with_the_value():
+    box = saei.make("CartPole-v1").action_space
+    with pytest.raises(ValueError, match=r"ent_coef must be a finite number >= 0, received -1"):
+        policy_for(spaces.Discrete(2), ent_coef=-1)
+    with pytest.raises(TypeError, match=r"Box\(0, 1\) action space of saei.SurrogateProbab"):
+        TD3(SimplexTD3Policy, saei.SurrogateLogitEnv(gym.make("CartPole-v1")), device="cpu")
+    with pytest.raises(ValueError, match=r"has 3 surrogate entries, but the action space"):
+        SimplexFloorNoise(box, task_action_space=spaces.Discrete(3))
+    with pytest.raises(ValueError, match=r"eps_start must be in \[0, 1\], received 2"):
+        SimplexFloorNoise(box, eps_start=2)
+    with pytest.raises(ValueError, match=r"steps must be a positive int, received 0"):
+        SimplexFloorNoise(box, steps=0)
+    big = spaces.MultiDiscrete([20, 20, 20])
+    with pytest.raises(ValueError, match=r"8000 joint discrete actions; SimplexCritic builds at"):
+        policy_for(big)
