@@ -25,7 +25,6 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch
 
@@ -33,6 +32,7 @@ from agents.checkpoint import CheckpointError, atomic_write_bytes, load_checkpoi
 from agents.config import ConfigError
 from agents.envs import ActionSpaceError, EnvSpecError, make_task_env
 from agents.loop import make_agent
+from saei.evaluation import run_episodes
 
 #: Default episode cap of :func:`evaluate`: ALE's 108000 frames at frame skip 4.
 MAX_EVAL_STEPS = 27_000
@@ -51,10 +51,12 @@ def evaluate(
         run_dir: a run directory with ``checkpoint.pt``.
         episodes: number of evaluation episodes.
         mode: ``greedy`` or ``sample``.
-        seed: seeds the eval env (episode k uses the stream started at ``seed``)
-            and the policy's sampling; default: the training seed + 10000.
-        max_steps: episodes are truncated after this many steps
-            (``gymnasium.wrappers.TimeLimit``); ``cut_episodes`` counts them.
+        seed: episode k starts at ``env.reset(seed=seed + k)``
+            (:func:`saei.evaluation.run_episodes`, so each episode is
+            reproducible on its own), and ``seed`` also seeds the policy's
+            sampling; default: the training seed + 10000.
+        max_steps: episodes are cut after this many steps; ``cut_episodes``
+            counts them.
 
     Raises:
         CheckpointError: no readable checkpoint, or one whose contents do not fit.
@@ -84,26 +86,14 @@ def evaluate(
         agent.load_state_dicts([ckpt["agent"]], optimizers=False)
     except (KeyError, RuntimeError, ValueError, TypeError) as exc:
         raise CheckpointError(f"checkpoint {run_dir} does not fit its own config: {exc}") from None
-    env = agent.wrap_env(gym.wrappers.TimeLimit(task_env, max_steps), sampling=mode)
+    env = agent.wrap_env(task_env, sampling=mode)
     seed = cfg.seed + 10_000 if seed is None else seed
     policy = agent.eval_policy(mode, seed=seed)
-    returns: list[float] = []
-    lengths: list[int] = []
-    cut = 0
-    obs, _ = env.reset(seed=seed)
-    for _ in range(episodes):
-        total, length, done = 0.0, 0, False
-        while not done:
-            obs, reward, terminated, truncated, _ = env.step(policy(obs))
-            total += float(reward)
-            length += 1
-            done = terminated or truncated
-        cut += int(truncated and not terminated and length == max_steps)
-        returns.append(total)
-        lengths.append(length)
-        obs, _ = env.reset()
+    played = run_episodes(
+        env, lambda obs, info: policy(obs), episodes, seed=seed, max_steps=max_steps
+    )
     env.close()
-    arr = np.asarray(returns)
+    arr = np.asarray(played.returns)
     return {
         "algo": ckpt["algo"],
         "env_id": cfg.env_id,
@@ -113,10 +103,10 @@ def evaluate(
         "trained_steps": int(ckpt["loop"]["step"]),
         "mean_return": float(arr.mean()),
         "std_return": float(arr.std()),
-        "mean_length": float(np.mean(lengths)),
+        "mean_length": float(np.mean(played.lengths)),
         "max_steps": max_steps,
-        "cut_episodes": cut,
-        "returns": returns,
+        "cut_episodes": played.cut,
+        "returns": played.returns,
     }
 
 

@@ -8,6 +8,7 @@ deterministic case), giving a policy that acts on the original env directly.
 
 from __future__ import annotations
 
+import numbers
 import warnings
 from collections.abc import Callable
 from typing import Any
@@ -46,6 +47,16 @@ def resolve_sampling(sampling: Any, mode: Any, owner: str) -> Sampling:
     return result
 
 
+def _check_seed(seed: object) -> int | None:
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
+        raise TypeError(f"seed must be an int or None, received {seed!r}")
+    if seed < 0:
+        raise ValueError(f"seed must be an int >= 0 or None, received {seed!r}")
+    return int(seed)
+
+
 class TaskPolicy:
     """An obs -> task-action policy from an obs -> probability-vector policy.
 
@@ -57,13 +68,19 @@ class TaskPolicy:
             probabilities (the stochastic policy ``phi . mu`` of the theorem);
             ``"greedy"`` takes the most likely. The same name and values as the
             wrappers' ``sampling=``.
-        seed: seed of the policy's own sampling generator.
+        seed: seed of the policy's own sampling generator, an int >= 0 or
+            ``None`` (fresh entropy).
         env: the surrogate env the policy was trained on (its normalisation or
             softmax and its action blocks are used), or the task env (its
             ``Discrete``/``MultiDiscrete`` or composite space, ``"sum"``
             normalisation).
             Default: ``Discrete(n)`` with ``n`` the length of the policy's output.
         mode: deprecated spelling of ``sampling`` (a ``DeprecationWarning``).
+
+    Raises:
+        TypeError: ``surrogate_policy`` is neither callable nor has ``predict``;
+            ``seed`` is not an int.
+        ValueError: ``sampling`` is not ``"sample"`` or ``"greedy"``; ``seed`` is negative.
 
     Example:
         >>> import gymnasium as gym
@@ -93,6 +110,7 @@ class TaskPolicy:
         mode: Sampling | None = None,
     ) -> None:
         sampling = resolve_sampling(sampling, mode, "TaskPolicy")
+        seed = _check_seed(seed)
         predict = getattr(surrogate_policy, "predict", None)
         if callable(predict):
             self._mu: Callable[[Any], Any] = lambda obs: predict(obs, deterministic=True)[0]
@@ -144,7 +162,8 @@ class TaskPolicy:
         return self._sampler_for(raw).draw(raw, action_mask)[0]
 
     def reseed(self, seed: int | None) -> None:
-        """Restarts the policy's sampling stream from ``seed``."""
+        """Restarts the policy's sampling stream from ``seed`` (an int >= 0 or ``None``)."""
+        seed = _check_seed(seed)
         self._seed = seed
         if self._sampler is not None:
             self._sampler.reseed(seed)

@@ -83,6 +83,22 @@ def test_bad_policies_and_outputs_are_refused():
         TaskPolicy(lambda obs: np.array([np.nan, 1.0]))(None)
 
 
+@pytest.mark.parametrize(
+    ("seed", "error", "message"),
+    [
+        (-1, ValueError, "seed must be an int >= 0 or None, received -1"),
+        (1.5, TypeError, "seed must be an int or None, received 1.5"),
+        (True, TypeError, "seed must be an int or None, received True"),
+    ],
+)
+def test_bad_seeds_are_refused_at_construction_and_reseed(seed, error, message):
+    with pytest.raises(error, match=f"^{message}$"):
+        TaskPolicy(lambda obs: np.full(2, 0.5), seed=seed)
+    policy = TaskPolicy(lambda obs: np.full(2, 0.5), seed=0)
+    with pytest.raises(error, match=f"^{message}$"):
+        policy.reseed(seed)
+
+
 def test_sampler_of_finds_the_surrogate_wrapper_through_other_wrappers():
     from saei.wrappers import sampler_of
 

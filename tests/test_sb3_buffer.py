@@ -247,5 +247,7 @@ def test_evaluate_on_task_is_reproducible_and_honours_action_masks():
     assert first == evaluate_on_task(model, task, n_episodes=3, sampling="sample", seed=5)
     # the mask removes illegal pickups and drop-offs (-10 each): at worst -1 per step
     assert min(first) >= -30
-    with pytest.raises(ValueError, match="n_episodes must be a positive int"):
+    with pytest.raises(ValueError, match="^n_episodes must be an int >= 1, received 0$"):
         evaluate_on_task(model, task, n_episodes=0)
+    with pytest.raises(ValueError, match="^seed must be an int >= 0 or None, received -1$"):
+        evaluate_on_task(model, task, seed=-1)

@@ -31,6 +31,7 @@ from stable_baselines3.common.buffers import DictReplayBuffer, NStepReplayBuffer
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from saei.composite import CompositeLayout, task_layout
+from saei.evaluation import run_episodes
 from saei.policy import TaskPolicy, resolve_sampling
 from saei.sampling import Sampling
 from saei.spaces import ActionLayout
@@ -484,12 +485,13 @@ def evaluate_on_task(
 
     Episode ``k`` starts from ``task_env.reset(seed=seed + k)``; the policy's
     sampling is seeded with ``seed``, so the evaluation is reproducible. An
-    ``info["action_mask"]`` of the task env is passed to the policy.
+    ``info["action_mask"]`` of the task env is passed to the policy. The loop
+    is :func:`saei.evaluation.run_episodes`.
 
     Args:
         model: an SB3 model trained on a surrogate env, or a :class:`saei.TaskPolicy`.
         task_env: the original env (``Discrete`` or ``MultiDiscrete`` actions).
-        n_episodes: number of episodes (>= 1).
+        n_episodes: number of episodes, an int >= 1.
         sampling: ``"greedy"`` (the default, as in :func:`deploy`) or
             ``"sample"``; ignored for a ``TaskPolicy``, which has its own.
         seed: seed of the first episode and of the policy's sampling.
@@ -499,29 +501,22 @@ def evaluate_on_task(
     Returns:
         The undiscounted return of each episode.
 
+    Raises:
+        TypeError: ``n_episodes`` or ``seed`` is not an int.
+        ValueError: ``n_episodes`` is below 1 or ``seed`` below 0.
+
     Example:
         >>> import saei
         >>> policy = saei.TaskPolicy(lambda obs: np.array([0.0, 1.0]), sampling="greedy")
         >>> evaluate_on_task(policy, gym.make("CartPole-v1"), n_episodes=2)
         [8.0, 9.0]
     """
-    if not (isinstance(n_episodes, int) and n_episodes >= 1):
-        raise ValueError(f"n_episodes must be a positive int, received {n_episodes!r}")
     sampling = resolve_sampling(sampling, mode, "evaluate_on_task")
     if isinstance(model, TaskPolicy):
         policy = model
         policy.reseed(seed)
     else:
         policy = deploy(model, env, sampling, seed)
-    returns = []
-    for episode in range(n_episodes):
-        obs, info = task_env.reset(seed=seed + episode)
-        total, done = 0.0, False
-        while not done:
-            obs, reward, terminated, truncated, info = task_env.step(
-                policy(obs, info.get("action_mask"))
-            )
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
-    return returns
+    return run_episodes(
+        task_env, lambda obs, info: policy(obs, info.get("action_mask")), n_episodes, seed=seed
+    ).returns
