@@ -16,7 +16,9 @@ plain ``dict``). Each leaf owns one slice of the flat action:
 
 :class:`CompositeLayout` records which slice is which leaf and maps a flat
 surrogate action to the nested structure and back; :class:`CompositeSampler`
-is the sampling step ``phi`` for such a space. It samples every discrete leaf
+is the sampling step ``phi`` for such a space, and :func:`surrogate_sampler`
+gives every surrogate wrapper the sampler of its task space (this module builds
+on :mod:`saei.sampling`, never the reverse). It samples every discrete leaf
 with one :class:`saei.sampling.ActionSampler` over all their categorical blocks
 (a ``MultiBinary`` bit is a block of two), so validation, normalisation, masks
 and the random stream are those of the plain wrappers.
@@ -36,7 +38,15 @@ from saei.sampling import ActionSampler, Sampling, Seed
 from saei.simplex import FloatArray, ProbabilityMap, validated
 from saei.spaces import ActionLayout
 
-__all__ = ["CompositeLayout", "CompositeSampler", "Leaf", "LeafSpace", "Path", "task_layout"]
+__all__ = [
+    "CompositeLayout",
+    "CompositeSampler",
+    "Leaf",
+    "LeafSpace",
+    "Path",
+    "surrogate_sampler",
+    "task_layout",
+]
 
 #: Where a leaf sits in its space: ``Tuple`` indices and ``Dict`` keys, from the root.
 Path = tuple[int | str, ...]
@@ -488,6 +498,34 @@ class CompositeSampler:
             )
         allowed: NDArray[np.bool_] = values != 0
         return allowed
+
+
+def surrogate_sampler(
+    space: Any, probability_map: ProbabilityMap, sampling: Sampling, respect_action_mask: bool
+) -> ActionSampler | CompositeSampler:
+    """The sampler of a surrogate wrapper around a task action ``space``.
+
+    Validates what every surrogate wrapper (single or vector) is given: the
+    space (``TypeError`` unless ``Discrete``/``MultiDiscrete`` or a composite
+    space), ``sampling`` and ``respect_action_mask``. ``Discrete`` and
+    ``MultiDiscrete`` get an :class:`saei.sampling.ActionSampler`, any other
+    space a :class:`CompositeSampler`.
+
+    Example:
+        >>> from saei.simplex import SimplexNormalization
+        >>> type(surrogate_sampler(spaces.Discrete(3), SimplexNormalization(), "sample", True))
+        <class 'saei.sampling.ActionSampler'>
+        >>> surrogate_sampler(spaces.Box(0, 1), SimplexNormalization(), "sample", True)
+        Traceback (most recent call last):
+        ...
+        TypeError: surrogate wrappers need a Discrete or MultiDiscrete action space, received Box...
+    """
+    layout = task_layout(space)
+    if not isinstance(respect_action_mask, bool):
+        raise TypeError(f"respect_action_mask must be a bool, received {respect_action_mask!r}")
+    if isinstance(layout, ActionLayout):
+        return ActionSampler(layout, probability_map, sampling)
+    return CompositeSampler(layout, probability_map, sampling)
 
 
 def _leaf_masks(space: Any, mask: Any, path: Path, out: dict[Path, Any]) -> None:

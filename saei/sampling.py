@@ -17,16 +17,13 @@ from __future__ import annotations
 
 import numbers
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any, Final, Literal
+from typing import Any, Final, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from saei.simplex import FloatArray, ProbabilityMap, mask_columns, validated
 from saei.spaces import ActionLayout
-
-if TYPE_CHECKING:
-    from saei.composite import CompositeSampler
 
 __all__ = [
     "SAMPLINGS",
@@ -38,7 +35,6 @@ __all__ = [
     "indices_from_uniform",
     "python_seed",
     "sampling_generator",
-    "surrogate_sampler",
 ]
 
 Sampling = Literal["sample", "greedy"]
@@ -195,33 +191,16 @@ def indices_from_uniform(probs: FloatArray, u: FloatArray) -> NDArray[np.int64]:
     return index_columns(np.moveaxis(probs, -1, 0), u)
 
 
-def surrogate_sampler(
-    space: Any, probability_map: ProbabilityMap, sampling: Sampling, respect_action_mask: bool
-) -> ActionSampler | CompositeSampler:
-    """The sampler of a surrogate wrapper around a task action ``space``.
+def __getattr__(name: str) -> Any:
+    """``surrogate_sampler``, now in :mod:`saei.composite`, for ``saei.policy``'s import.
 
-    Validates what every surrogate wrapper (single or vector) is given: the
-    space (``TypeError`` unless ``Discrete``/``MultiDiscrete`` or a composite
-    space of :mod:`saei.composite`), ``sampling`` and ``respect_action_mask``.
-    ``Discrete`` and ``MultiDiscrete`` get an :class:`ActionSampler`, any other
-    space a :class:`saei.composite.CompositeSampler`.
-
-    Example:
-        >>> from gymnasium.spaces import Box
-        >>> from saei.simplex import SimplexNormalization
-        >>> surrogate_sampler(Box(0, 1), SimplexNormalization(), "sample", True)
-        Traceback (most recent call last):
-        ...
-        TypeError: surrogate wrappers need a Discrete or MultiDiscrete action space, received Box...
+    Transitional: remove once ``saei/policy.py`` imports it from ``saei.composite``.
     """
-    from saei.composite import CompositeSampler, task_layout  # it builds on this module
+    if name == "surrogate_sampler":
+        from saei.composite import surrogate_sampler
 
-    layout = task_layout(space)
-    if not isinstance(respect_action_mask, bool):
-        raise TypeError(f"respect_action_mask must be a bool, received {respect_action_mask!r}")
-    if isinstance(layout, ActionLayout):
-        return ActionSampler(layout, probability_map, sampling)
-    return CompositeSampler(layout, probability_map, sampling)
+        return surrogate_sampler
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class ActionSampler:

@@ -16,8 +16,8 @@ from gymnasium.vector import AutoresetMode, VectorActionWrapper, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from saei.composite import CompositeLayout, CompositeSampler
-from saei.sampling import Sampling, python_seed, surrogate_sampler
+from saei.composite import CompositeLayout, CompositeSampler, surrogate_sampler
+from saei.sampling import Sampling, python_seed
 from saei.simplex import Normalization, ProbabilityMap, SimplexNormalization, TemperedSoftmax
 from saei.spaces import symmetric_bounds
 

@@ -16,8 +16,8 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 from gymnasium.core import ObsType
 
-from saei.composite import CompositeLayout, CompositeSampler
-from saei.sampling import ActionSampler, Sampling, python_seed, surrogate_sampler
+from saei.composite import CompositeLayout, CompositeSampler, surrogate_sampler
+from saei.sampling import ActionSampler, Sampling, python_seed
 from saei.simplex import (
     Normalization,
     ProbabilityMap,
