@@ -17,13 +17,16 @@ from __future__ import annotations
 
 import numbers
 from collections.abc import Sequence
-from typing import Any, Final, Literal
+from typing import TYPE_CHECKING, Any, Final, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from saei.simplex import FloatArray, ProbabilityMap, mask_columns, validated
 from saei.spaces import ActionLayout
+
+if TYPE_CHECKING:  # transitional, with __getattr__ below
+    from saei.composite import surrogate_sampler as surrogate_sampler
 
 __all__ = [
     "SAMPLINGS",
