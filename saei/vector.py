@@ -57,18 +57,27 @@ class _SurrogateVectorEnv(VectorActionWrapper):
         seed: int | Sequence[int | None] | None = None,
         options: dict[str, Any] | None = None,
     ) -> tuple[Any, dict[str, Any]]:
-        """Resets all sub-envs; ``seed`` (an int or one per env) reseeds the sampling.
+        """Resets the sub-envs; ``seed`` (an int or one per env) reseeds the sampling.
 
         NumPy integers are passed on as ``int``; the sampling is reseeded only
-        once the sub-envs' reset has succeeded.
+        once the sub-envs' reset has succeeded. With ``options={"reset_mask":
+        ...}`` only the sub-envs it marks are reset, and the others keep their
+        action masks.
         """
         seed = python_seed(seed)
+        # Read first: SyncVectorEnv pops it from the options.
+        reset_mask = None if options is None else options.get("reset_mask")
         obs, infos = self.env.reset(seed=seed, options=options)  # type: ignore[arg-type]
         seeds = [s for s in seed if s is not None] if isinstance(seed, Sequence) else seed
         if seeds is not None and seeds != []:
             self.sampler.reseed(seeds)
-        self._ended[:] = False
-        self._masks = self._read_masks(infos)
+        if reset_mask is None:
+            self._ended[:] = False
+            self._masks = self._read_masks(infos)
+        else:
+            reset = np.asarray(reset_mask, dtype=np.bool_)
+            self._ended[reset] = False
+            self._masks = self._kept_masks(self._read_masks(infos), reset)
         return obs, infos
 
     def step(self, actions: Any) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
@@ -95,6 +104,17 @@ class _SurrogateVectorEnv(VectorActionWrapper):
     def actions(self, actions: Any) -> Any:
         """The task actions sampled for ``actions`` (draws from the sampling stream)."""
         return self.sampler.draw_batch(actions, self._masks, self.num_envs)[0]
+
+    def _kept_masks(
+        self, fresh: NDArray[np.bool_] | None, reset: NDArray[np.bool_]
+    ) -> NDArray[np.bool_] | None:
+        """The masks after a partial reset: ``fresh`` where ``reset``, the old ones elsewhere."""
+        if self._masks is None:
+            return fresh
+        result: NDArray[np.bool_] = np.where(
+            reset[:, None], True if fresh is None else fresh, self._masks
+        )
+        return result
 
     def _read_masks(self, infos: dict[str, Any]) -> NDArray[np.bool_] | None:
         if not self.respect_action_mask or "action_mask" not in infos:

@@ -131,3 +131,53 @@ def test_logit_vector_env_and_greedy_sampling():
 def test_actions_method_samples_without_stepping():
     envs = SurrogateProbabilityVectorEnv(cartpoles("sync", num_envs=2), sampling="greedy")
     np.testing.assert_array_equal(envs.actions(np.array([[0.1, 0.9], [0.8, 0.2]])), [1, 0])
+
+
+class MaskCheckingEnv(gym.Env):
+    """Reports a fixed ``action_mask`` and records whether a masked action reached it."""
+
+    observation_space = gym.spaces.Box(0.0, 1.0, (1,), np.float32)
+
+    def __init__(self, action_space, mask):
+        self.action_space = action_space
+        self.mask = mask
+        self.masked_actions = []
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return np.zeros(1, np.float32), {"action_mask": self.mask}
+
+    def step(self, action):
+        choice = action if isinstance(self.action_space, gym.spaces.Discrete) else action[0]
+        if self.mask_of_choice()[choice] == 0:
+            self.masked_actions.append(action)
+        return np.zeros(1, np.float32), 0.0, False, False, {"action_mask": self.mask}
+
+    def mask_of_choice(self):
+        return self.mask if isinstance(self.action_space, gym.spaces.Discrete) else self.mask[0]
+
+
+PARTIAL_RESET_SPACES = {
+    "discrete": (gym.spaces.Discrete(3), np.array([0, 0, 1], np.int8)),
+    "composite": (
+        gym.spaces.Tuple([gym.spaces.Discrete(3), gym.spaces.Box(-1.0, 1.0)]),
+        (np.array([0, 0, 1], np.int8), None),
+    ),
+}
+
+
+@pytest.mark.parametrize("name", PARTIAL_RESET_SPACES)
+def test_a_partial_reset_keeps_the_masks_of_the_sub_envs_it_did_not_reset(name):
+    space, mask = PARTIAL_RESET_SPACES[name]
+    envs = gym.vector.SyncVectorEnv(
+        [lambda: MaskCheckingEnv(space, mask)] * 2, autoreset_mode=AutoresetMode.DISABLED
+    )
+    vector = SurrogateProbabilityVectorEnv(envs)
+    vector.reset(seed=0)
+    actions = np.zeros((2, vector.single_action_space.shape[0]))
+    actions[:, 0] = 1.0  # all the mass on action 0, which both masks forbid
+    vector.step(actions)
+    vector.reset(options={"reset_mask": np.array([False, True])})
+    for _ in range(5):
+        vector.step(actions)
+    assert [env.masked_actions for env in envs.envs] == [[], []]
