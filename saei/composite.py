@@ -11,8 +11,14 @@ plain ``dict``). Each leaf owns one slice of the flat action:
 * ``MultiDiscrete(nvec)``: one such block per component, ``sum(nvec)`` entries;
 * ``MultiBinary(shape)``: one entry per bit, the probability of a 1 (the logit
   of a 1 for the logit wrappers), each bit sampled independently;
-* ``Box``: its flattened values with its own bounds, clipped to them, cast to
-  its dtype (rounded first for an integer dtype) and passed to the task.
+* ``Box``: its flattened values with its own bounds, clipped to them and to
+  its dtype's finite range, cast to its dtype (rounded first for an integer
+  dtype) and passed to the task. A finite surrogate value never reaches the
+  task as ``inf`` or with its sign flipped by the cast: an ``int64`` leaf given
+  ``1e30`` gets its largest value, an unbounded ``float32`` leaf float32's
+  largest finite value. The surrogate ``Box`` is float32, so finite leaf bounds
+  beyond float32's range (a float64 leaf bounded by ``1e300``) appear there as
+  float32's largest finite value; infinite bounds stay infinite.
 
 :class:`CompositeLayout` records which slice is which leaf and maps a flat
 surrogate action to the nested structure and back; :class:`CompositeSampler`
@@ -221,7 +227,8 @@ class CompositeLayout:
         """The surrogate action nested like the task space: one float32 ``Box`` per leaf.
 
         A discrete leaf becomes ``Box(low, high, (entries,))`` (a ``MultiBinary``
-        keeps its shape), a ``Box`` leaf keeps its shape and bounds.
+        keeps its shape), a ``Box`` leaf keeps its shape and bounds (finite
+        bounds beyond float32's range become float32's largest finite value).
 
         Args:
             low: lower bound of the entries of discrete leaves.
@@ -267,10 +274,54 @@ class CompositeLayout:
     @staticmethod
     def _leaf_box(space: LeafSpace, low: float, high: float) -> spaces.Box:
         if isinstance(space, spaces.Box):
-            bounds = space.low.astype(np.float32), space.high.astype(np.float32)
+            bounds = _float32_bounds(space.low), _float32_bounds(space.high)
             return spaces.Box(*bounds, space.shape, np.float32)
         shape = space.shape if isinstance(space, spaces.MultiBinary) else (spaces.flatdim(space),)
         return spaces.Box(low, high, shape, np.float32)
+
+
+def _float32_bounds(bounds: NDArray[Any]) -> NDArray[np.float32]:
+    """Box bounds as float32; finite ones beyond its range become its largest finite value."""
+    wide = bounds.astype(np.float64)
+    limit = float(np.finfo(np.float32).max)
+    narrow: NDArray[np.float32] = np.where(
+        np.isinf(wide), wide, np.clip(wide, -limit, limit)
+    ).astype(np.float32)
+    return narrow
+
+
+class _BoxValues:
+    """Flat surrogate values ``(..., entries)`` as values of one ``Box`` leaf.
+
+    Clipped to the leaf's bounds and to its dtype's finite range, rounded for
+    an integer dtype, and cast: no finite value becomes ``inf`` (float32 makes
+    1e300 ``inf``) or wraps in an integer cast (``int64`` makes 1e30 its
+    minimum).
+    """
+
+    def __init__(self, space: spaces.Box) -> None:
+        self.space = space
+        self._integer = bool(np.issubdtype(space.dtype, np.integer))
+        if self._integer:
+            ints = np.iinfo(space.dtype.name)
+            # The largest float64 the cast keeps: float(2**63 - 1) is 2**63, out of range.
+            top = float(ints.max)
+            self._top = float(np.nextafter(top, 0.0)) if top > ints.max else top
+            self._bottom = float(ints.min)  # 0 or -2**k: exact
+            self._low, self._high = space.low.ravel(), space.high.ravel()
+        else:
+            finite = float(np.finfo(space.dtype.name).max)
+            self._low = np.maximum(space.low.astype(np.float64).ravel(), -finite)
+            self._high = np.minimum(space.high.astype(np.float64).ravel(), finite)
+
+    def __call__(self, x: FloatArray) -> NDArray[Any]:
+        if not self._integer:
+            return np.clip(x, self._low, self._high).astype(self.space.dtype)
+        rounded = np.rint(x)
+        cast = np.clip(rounded, self._bottom, self._top).astype(self.space.dtype)
+        cast = np.where(rounded > self._top, self._high, cast)  # beyond the float64 reach
+        # Clipped in the dtype, exactly: a bound that float64 rounds up (2**60 - 1) holds.
+        return np.clip(cast, self._low, self._high)
 
 
 def _structure(space: Any, boxes: Iterator[spaces.Box]) -> spaces.Space[Any]:
@@ -297,11 +348,12 @@ class CompositeSampler:
     vector (a ``MultiBinary`` bit ``x`` becomes the block
     ``probability_map.binary(x)``) and drawn by one
     :class:`saei.sampling.ActionSampler`; ``Box`` entries are clipped to their
-    leaf's bounds. The task action and the probabilities come back nested as
-    the task space: a ``Discrete`` leaf's probabilities are its ``n``-vector,
-    a ``MultiDiscrete`` leaf's its concatenated blocks, a ``MultiBinary``
-    leaf's the probability of a 1 for each bit (in its shape), a ``Box`` leaf's
-    ``None``.
+    leaf's bounds and to its dtype's finite range (never ``inf``, never a sign
+    flipped by an integer cast), then cast to its dtype. The task action and
+    the probabilities come back nested as the task space: a ``Discrete`` leaf's
+    probabilities are its ``n``-vector, a ``MultiDiscrete`` leaf's its
+    concatenated blocks, a ``MultiBinary`` leaf's the probability of a 1 for
+    each bit (in its shape), a ``Box`` leaf's ``None``.
 
     Action masks (``mask`` of :meth:`draw`) take the structure of Gymnasium's
     ``space.sample(mask=...)``: a tuple for a ``Tuple``, a dict for a ``Dict``
@@ -358,6 +410,11 @@ class CompositeSampler:
             self._blocks[leaf.path] = (len(sizes), len(sizes) + len(leaf_sizes))
             self._entries[leaf.path] = (sum(sizes), sum(sizes) + sum(leaf_sizes))
             sizes += leaf_sizes
+        self._box_values = {
+            leaf.path: _BoxValues(leaf.space)
+            for leaf in layout.leaves
+            if isinstance(leaf.space, spaces.Box)
+        }
         self.categorical = ActionSampler(
             ActionLayout.from_space(spaces.MultiDiscrete(sizes)), probability_map, sampling, seed
         )
@@ -451,10 +508,8 @@ class CompositeSampler:
         for leaf in self.layout.leaves:
             space = leaf.space
             if isinstance(space, spaces.Box):
-                value = np.clip(x[..., leaf.slice], space.low.ravel(), space.high.ravel())
-                if np.issubdtype(space.dtype, np.integer):
-                    value = np.rint(value)
-                values.append(value.astype(space.dtype).reshape(batch + space.shape))
+                value = self._box_values[leaf.path](x[..., leaf.slice])
+                values.append(value.reshape(batch + space.shape))
                 continue
             lo, hi = self._blocks[leaf.path]
             if isinstance(space, spaces.MultiBinary):

@@ -157,7 +157,8 @@ class SurrogateProbabilityEnv(_SurrogateEnv[ObsType], gym.utils.RecordConstructo
     ``MultiBinary`` and ``Box`` in ``Tuple``/``Dict``) get one flat box in
     Gymnasium's flattening order: a simplex block per discrete choice, the
     probability of a 1 per ``MultiBinary`` bit, and ``Box`` leaves with their
-    own bounds, clipped and passed through; both info entries are then nested
+    own bounds, clipped (to those and to their dtype's finite range, so never
+    ``inf``) and passed through; both info entries are then nested
     as the task space (see :mod:`saei.composite` for the layout and the
     accepted mask structure). ``env.layout`` says which slice is which leaf.
 

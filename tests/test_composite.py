@@ -269,6 +269,65 @@ def test_integer_box_leaves_are_rounded_then_clipped():
     assert task_action[1].dtype == np.int64
 
 
+INT64, FLOAT32, FLOAT16 = np.iinfo(np.int64), np.finfo(np.float32), np.finfo(np.float16)
+#: Box leaves whose dtype cannot hold every finite surrogate value: (leaf, action, task values).
+NARROW_BOX_LEAVES = {
+    "int64 full range": (
+        spaces.Box(INT64.min, INT64.max, (2,), np.int64),
+        [1e30, -1e30],
+        [INT64.max, INT64.min],
+    ),
+    "int64 bound float64 rounds up": (
+        spaces.Box(0, 2**60 - 1, (1,), np.int64),
+        [1e30],
+        [2**60 - 1],
+    ),
+    "uint8": (spaces.Box(0, 255, (2,), np.uint8), [1e30, -1e30], [255, 0]),
+    "unbounded float32": (
+        spaces.Box(-np.inf, np.inf, (2,), np.float32),
+        [1e300, -1e300],
+        [FLOAT32.max, -FLOAT32.max],
+    ),
+    "unbounded float16": (
+        spaces.Box(-np.inf, np.inf, (2,), np.float16),
+        [1e10, -1e10],
+        [FLOAT16.max, -FLOAT16.max],
+    ),
+}
+
+
+@pytest.mark.parametrize("name", NARROW_BOX_LEAVES)
+def test_box_leaves_are_clipped_to_their_dtypes_finite_range_never_inf_or_sign_flipped(name):
+    leaf, values, expected = NARROW_BOX_LEAVES[name]
+    space = spaces.Tuple([spaces.Discrete(2), leaf])
+    action = np.array([1.0, 0.0, *values])
+    env = SurrogateProbabilityEnv(SpaceEnv(space))
+    env.reset(seed=0)
+    sent = env.step(action)[-1]["task_action"][1]
+    batch = CompositeSampler(env.layout, SimplexNormalization()).draw_batch(np.stack([action] * 2))
+    for task_values in (sent, *batch[0][1]):
+        assert task_values.dtype == leaf.dtype and leaf.contains(task_values)
+        assert np.isfinite(task_values).all()
+        np.testing.assert_array_equal(task_values, np.array(expected, leaf.dtype))
+
+
+def test_float64_box_bounds_beyond_float32_are_clipped_in_the_surrogate_space_only():
+    leaf = spaces.Box(-1e300, 1e300, (2,), np.float64)
+    env = SurrogateProbabilityEnv(SpaceEnv(spaces.Tuple([spaces.Discrete(2), leaf])))
+    assert env.action_space == spaces.Box(
+        np.array([0, 0, -FLOAT32.max, -FLOAT32.max], np.float32),
+        np.array([1, 1, FLOAT32.max, FLOAT32.max], np.float32),
+    )
+    assert env.action_space.is_bounded()
+    env.reset(seed=0)
+    sent = env.step(np.array([1.0, 0.0, 1e300, -5e300]))[-1]["task_action"][1]
+    np.testing.assert_array_equal(sent, [1e300, -1e300])  # the task's own bounds
+    unbounded = SurrogateProbabilityEnv(
+        SpaceEnv(spaces.Tuple([spaces.Discrete(2), spaces.Box(-np.inf, np.inf, (1,))]))
+    )
+    assert not unbounded.action_space.is_bounded()  # infinite bounds stay infinite
+
+
 def test_strict_normalization_refuses_bernoulli_parameters_outside_0_1():
     env = SurrogateProbabilityEnv(SpaceEnv(spaces.MultiBinary(2)), normalization="strict")
     env.reset(seed=0)
