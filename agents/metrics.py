@@ -1,9 +1,14 @@
-"""Logging of one seed's run: ``metrics.csv`` (one row per episode), optionally TensorBoard.
+"""One seed's ``metrics.csv`` (one row per episode): the writer and the one reader.
 
-Rows are flushed as they are written (so a reader sees them at once) and
-fsync'ed at checkpoints; :meth:`MetricsLog.sync` returns the file's byte
-length, which the checkpoint records so that a resumed run truncates rows
-written after its checkpoint and recomputes them (never duplicated, none lost).
+:class:`MetricsLog` writes the rows of a run, optionally to TensorBoard too.
+It holds no file open between rows (each row is appended and the file
+closed), so any number of seeds in one process stays within ``ulimit -n``.
+:meth:`MetricsLog.sync` fsyncs and returns the file's byte length, which the
+checkpoint records, so that a resumed run truncates the rows written after
+its checkpoint and recomputes them (never duplicated, none lost).
+
+:func:`read_curve` reads a run back for ``saei-plot`` and the benchmarks, and
+:func:`running_mean` is the mean of the last 100 episodes they draw.
 
 TensorBoard (``pip install -e ".[tensorboard]"``, ``--tensorboard DIR``) uses
 CleanRL's names, written at each episode end: ``charts/episodic_return``,
@@ -14,9 +19,15 @@ CleanRL's names, written at each episode end: ``charts/episodic_return``,
 from __future__ import annotations
 
 import csv
+import math
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from agents.rundir import os_error_reason
 
 METRICS_FIELDS = (
     "step",
@@ -58,20 +69,20 @@ class MetricsLog:
     def __init__(
         self, path: Path, resume_bytes: int | None = None, tensorboard_dir: Path | None = None
     ) -> None:
+        self.path = path
         if resume_bytes is None:
-            self._file = open(path, "w", newline="")  # noqa: SIM115 - closed by close()
-            csv.writer(self._file).writerow(METRICS_FIELDS)
+            self._append(METRICS_FIELDS, mode="w")
         else:
-            self._file = open(path, "r+", newline="")  # noqa: SIM115 - closed by close()
-            self._file.truncate(resume_bytes)
-            self._file.seek(resume_bytes)
-        self._file.flush()
-        self._csv = csv.writer(self._file)
+            os.truncate(path, resume_bytes)
         self._tb: Any = None
         if tensorboard_dir is not None:
             from torch.utils.tensorboard import SummaryWriter
 
             self._tb = SummaryWriter(str(tensorboard_dir))
+
+    def _append(self, row: tuple[Any, ...], mode: str = "a") -> None:
+        with open(self.path, mode, newline="", encoding="utf-8") as f:
+            csv.writer(f).writerow(row)
 
     def episode(
         self,
@@ -84,12 +95,11 @@ class MetricsLog:
         loss: float | None,
         actor_loss: float | None,
     ) -> None:
-        """Write the row of an episode that ended at ``step``."""
-        self._csv.writerow(
+        """Append the row of an episode that ended at ``step`` (a reader sees it at once)."""
+        self._append(
             (step, episode, repr(ret), length, repr(mean100), repr(epsilon))
             + (_fmt(loss), _fmt(actor_loss))
         )
-        self._file.flush()
         if self._tb is not None:
             self._tb.add_scalar("charts/episodic_return", ret, step)
             self._tb.add_scalar("charts/episodic_length", length, step)
@@ -103,18 +113,143 @@ class MetricsLog:
             self._tb.add_scalar(TENSORBOARD_TAGS.get(name, f"charts/{name}"), value, step)
 
     def sync(self) -> int:
-        """Flush and fsync; returns the file's length in bytes."""
-        self._file.flush()
-        os.fsync(self._file.fileno())
+        """Fsync the csv file (and flush TensorBoard); returns the file's length in bytes."""
+        with open(self.path, "ab") as f:
+            os.fsync(f.fileno())
+            size = os.fstat(f.fileno()).st_size
         if self._tb is not None:
             self._tb.flush()
-        return self._file.tell()
+        return size
 
     def close(self) -> None:
-        """Close the csv file and the TensorBoard writer."""
-        self._file.close()
+        """Close the TensorBoard writer (the csv file is never held open)."""
         if self._tb is not None:
             self._tb.close()
 
 
-__all__ = ["METRICS_FIELDS", "TENSORBOARD_TAGS", "MetricsLog"]
+class MetricsError(ValueError):
+    """A missing or damaged ``metrics.csv``; the message is one line naming the file."""
+
+
+class Curve(NamedTuple):
+    """One run's ``metrics.csv``: a float array per column, one entry per finished episode.
+
+    Attributes:
+        steps: the env step at which each episode ended (never decreasing).
+        returns: each episode's return.
+        columns: every column of the file by name, ``step`` and ``return``
+            included; an empty cell (no loss yet, say) is NaN.
+        partial: a last row cut short (the run was killed while writing it) was skipped.
+    """
+
+    steps: NDArray[np.float64]
+    returns: NDArray[np.float64]
+    columns: dict[str, NDArray[np.float64]]
+    partial: bool = False
+
+
+def _no_metrics(run_dir: Path) -> str:
+    if not run_dir.exists():
+        return f"no metrics.csv in {run_dir}: no such run directory"
+    runs = sorted(str(p.parent) for p in run_dir.glob("*/metrics.csv"))
+    if runs:
+        return f"no metrics.csv in {run_dir}: it holds runs; pass them instead: {' '.join(runs)}"
+    return f"no metrics.csv in {run_dir}"
+
+
+def read_curve(run_dir: str | Path) -> Curve:
+    """Read the ``metrics.csv`` of the run directory ``run_dir``.
+
+    A last row cut short (the file does not end with a newline) is skipped, and
+    an empty file is a run with no episode yet. The file must have ``step`` and
+    ``return`` columns; every other column is read too, by name.
+
+    Raises:
+        MetricsError: (a ValueError) no such directory, no ``metrics.csv`` in
+            it (a batch's parent directory: the message names the runs inside),
+            an unreadable file, or a damaged one: a row with the wrong number of
+            fields, a cell that is not a number, or steps going backwards (two
+            runs writing into one file). The message names the file and line.
+
+    Example:
+        >>> import tempfile
+        >>> d = Path(tempfile.mkdtemp())
+        >>> _ = (d / "metrics.csv").write_text("step,return,loss\\n10,-5,\\n20,-4,0.5\\n30,-")
+        >>> curve = read_curve(d)
+        >>> curve.steps.tolist(), curve.returns.tolist(), curve.columns["loss"].tolist()
+        ([10.0, 20.0], [-5.0, -4.0], [nan, 0.5])
+    """
+    run_dir = Path(run_dir)
+    path = run_dir / "metrics.csv"
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise MetricsError(_no_metrics(run_dir)) from None
+    except NotADirectoryError:
+        raise MetricsError(
+            f"no metrics.csv in {run_dir}: it is a file, not a run directory"
+        ) from None
+    except OSError as exc:
+        raise MetricsError(f"cannot read {path}: {os_error_reason(exc)}") from None
+    except UnicodeDecodeError as exc:
+        raise MetricsError(f"cannot read {path}: not UTF-8 text ({exc.reason})") from None
+    *lines, last = text.split("\n")
+    rows = csv.reader(lines)
+    header = next(rows, [])
+    cells: dict[str, list[float]] = {name: [] for name in header}
+    for name in ("step", "return"):
+        if header and name not in cells:
+            raise MetricsError(f"{path} has no {name} column (header: {','.join(header)})")
+    if len(cells) != len(header):
+        raise MetricsError(f"{path} names a column twice (header: {','.join(header)})")
+    for line, row in enumerate(rows, start=2):
+        if len(row) != len(header):
+            raise MetricsError(
+                f"{path} line {line}: {len(row)} fields where the header has {len(header)}"
+            )
+        for name, x in zip(header, row, strict=True):
+            try:
+                cells[name].append(float(x) if x else math.nan)
+            except ValueError:
+                raise MetricsError(f"{path} line {line}: {name} {x!r} is not a number") from None
+    columns = {name: np.asarray(v, dtype=np.float64) for name, v in cells.items()}
+    steps = columns.get("step", np.zeros(0))
+    if not np.isfinite(steps).all():
+        i = int(np.flatnonzero(~np.isfinite(steps))[0])
+        raise MetricsError(f"{path} line {i + 2}: step {steps[i]:g} is not a finite number")
+    if (np.diff(steps) < 0).any():
+        i = int(np.flatnonzero(np.diff(steps) < 0)[0]) + 1
+        raise MetricsError(
+            f"{path} line {i + 2}: step {steps[i]:g} after {steps[i - 1]:g} "
+            "(two runs writing into one file?)"
+        )
+    return Curve(steps, columns.get("return", np.zeros(0)), columns, partial=last != "")
+
+
+def running_mean(values: ArrayLike, window: int = 100) -> NDArray[np.float64]:
+    """The mean of the last ``window`` values at each index (of all of them, before ``window``).
+
+    This is ``mean_return_100`` of ``metrics.csv`` when given the returns.
+
+    Example:
+        >>> running_mean([1.0, 3.0, 5.0, 7.0], window=2).tolist()
+        [1.0, 2.0, 4.0, 6.0]
+    """
+    if window < 1:
+        raise ValueError(f"window must be at least 1, got {window}")
+    v = np.asarray(values, dtype=np.float64)
+    total = np.concatenate([[0.0], np.cumsum(v)])
+    end = np.arange(1, len(v) + 1)
+    start = np.maximum(end - window, 0)
+    return (total[end] - total[start]) / (end - start)  # type: ignore[no-any-return]
+
+
+__all__ = [
+    "METRICS_FIELDS",
+    "TENSORBOARD_TAGS",
+    "Curve",
+    "MetricsError",
+    "MetricsLog",
+    "read_curve",
+    "running_mean",
+]

@@ -1,4 +1,4 @@
-"""saei-plot: seeds grouped into one curve with a band; damaged input and bad --out (issue 9)."""
+"""saei-plot: seeds grouped into one curve with a band, --metric, damaged input, bad --out."""
 
 import errno
 import json
@@ -10,9 +10,11 @@ import pytest
 from matplotlib.figure import Figure
 
 from agents import plot
-from agents.plot import PlotError, load_run, main, plot_runs, read_curve, resolve_out
+from agents.metrics import read_curve
+from agents.plot import PlotError, load_run, main, plot_runs, resolve_out
 
 HEADER = "step,episode,return,length,mean_return_100,loss\n"
+TOO_LONG = "x" * 300  # longer than any file system's NAME_MAX
 
 
 def write_run(
@@ -68,6 +70,7 @@ def tree(root: Path) -> list[str]:
 
 
 def test_seeds_drawn_as_one_curve_with_a_min_max_band(tmp_path, figures, capsys):
+    """Each seed's curve is the running mean of its returns; the group is their mean."""
     steps = [0, 100, 200]
     offsets = [0.0, 3.0, 9.0]
     dirs = [
@@ -84,10 +87,11 @@ def test_seeds_drawn_as_one_curve_with_a_min_max_band(tmp_path, figures, capsys)
     assert line.get_label() == "PSADPG (concat critic), Acrobot-v1: mean of 3 seeds"
     x, y = line.get_data()
     assert len(x) == plot.GRID_POINTS and x[0] == 0 and x[-1] == 200
-    np.testing.assert_allclose(y, np.interp(x, steps, [-96.0, -86.0, -76.0]))
+    # running means per seed: o - 100, o - 95, o - 90; the mean offset is 4
+    np.testing.assert_allclose(y, np.interp(x, steps, [-96.0, -91.0, -86.0]))
     (band,) = ax.collections
     ys = band.get_paths()[0].vertices[:, 1]
-    assert ys.min() == pytest.approx(-100.0) and ys.max() == pytest.approx(-71.0)
+    assert ys.min() == pytest.approx(-100.0) and ys.max() == pytest.approx(-81.0)
     assert ax.get_legend().get_title().get_text() == "shaded: min-max across seeds"
     assert out.stat().st_size > 1000
 
@@ -125,6 +129,7 @@ def test_groups_by_summary_not_folder_names(tmp_path, figures):
         write_run(tmp_path / "z", [0, 1], [4, 4], algo="dqn", seed=3, double=True),
         write_run(tmp_path / "w", [0, 1], [5, 5], critic="expected", seed=4),
         write_run(tmp_path / "v", [0, 1], [6, 6], env="CartPole-v1", seed=5),
+        write_run(tmp_path / "u", [0, 1], [7, 7], store="interpolated", seed=6),  # ICL
     ]
     assert plot_runs(runs, tmp_path / "c.png") == {
         "PSADPG (concat critic), Acrobot-v1": 2,
@@ -132,10 +137,11 @@ def test_groups_by_summary_not_folder_names(tmp_path, figures):
         "DQN (double), Acrobot-v1": 1,
         "PSADPG (expected critic), Acrobot-v1": 1,
         "PSADPG (concat critic), CartPole-v1": 1,
+        "PSADPG (concat critic, store interpolated), Acrobot-v1": 1,
     }
     ax = figures[0].axes[0]
     colours = [line.get_color() for line in ax.lines]
-    assert len(set(colours)) == len(colours) == 5
+    assert len(set(colours)) == len(colours) == 6
 
 
 def test_single_run_drawn_as_its_curve(tmp_path, figures):
@@ -155,7 +161,7 @@ def test_folder_name_fallback_without_summary(tmp_path, capsys):
     ]
     odd = write_run(tmp_path / "my run", [0, 1], [0, 0], summary=False)
     r = load_run(dirs[1])
-    assert (r.algo, r.env_id, r.seed) == ("dqn", "ALE-Amidar-v5", 1)
+    assert (r.algo, r.env_id, r.seed, r.label) == ("dqn", "ALE-Amidar-v5", 1, "DQN, ALE-Amidar-v5")
     assert plot_runs([*dirs, odd], tmp_path / "c.png") == {"DQN, ALE-Amidar-v5": 2, "my run": 1}
 
 
@@ -229,7 +235,7 @@ def test_partial_last_row_skipped(tmp_path, capsys, cut):
     d = write_run(tmp_path / "r", [10, 20], [-5, -4])
     with open(d / "metrics.csv", "a") as f:
         f.write(cut)
-    assert read_curve(d)[1].tolist() == [-5.0, -4.0]
+    assert read_curve(d).returns.tolist() == [-5.0, -4.0]
     assert main([str(d), "--out", str(tmp_path / "c.png")]) == 0
     assert "skipped a partial last row" in capsys.readouterr().err
 
@@ -238,7 +244,7 @@ def test_partial_header_only(tmp_path, capsys):
     d = tmp_path / "r"
     d.mkdir()
     (d / "metrics.csv").write_text("step,epis")
-    assert read_curve(d)[0].size == 0
+    assert read_curve(d).steps.size == 0
     assert main([str(d), "--out", str(tmp_path / "c.png")]) == 2
     assert "no finished episodes" in err_line(capsys)
 
@@ -248,8 +254,9 @@ def test_partial_header_only(tmp_path, capsys):
     [
         ("10,1,-5,10,-5,0.5\n10,1,-5,10,-5,0.5,10,1,-5,10,-5,0.5,1,2,3\n", "line 3: 15 fields"),
         ("10,1,-5,10,-5,0.5\n20,2,-5\n30,3,-5,10,-5,0.5\n", "line 3: 3 fields"),
-        ("10,1,-5,10,abc,0.5\n", "line 2: step '10' or mean_return_100 'abc' is not a number"),
-        ("20,1,-5,10,-5,0.5\n10,2,-5,10,-5,0.5\n", "line 3: step 10 after 20.0"),
+        ("10,1,-5,10,abc,0.5\n", "line 2: mean_return_100 'abc' is not a number"),
+        ("20,1,-5,10,-5,0.5\n10,2,-5,10,-5,0.5\n", "line 3: step 10 after 20"),
+        (",1,-5,10,-5,0.5\n", "line 2: step nan is not a finite number"),
     ],
 )
 def test_damaged_rows_are_one_line_errors(tmp_path, capsys, body, match):
@@ -264,16 +271,41 @@ def test_damaged_rows_are_one_line_errors(tmp_path, capsys, body, match):
 def test_missing_column(tmp_path, capsys):
     d = tmp_path / "r"
     d.mkdir()
-    (d / "metrics.csv").write_text("step,return\n1,2\n")
+    (d / "metrics.csv").write_text("step,mean_return_100\n1,2\n")
     assert main([str(d)]) == 2
-    assert "has no mean_return_100 column" in err_line(capsys)
+    assert "has no return column (header: step,mean_return_100)" in err_line(capsys)
 
 
-def test_empty_mean_is_skipped(tmp_path):
+# --- --metric (issue 24: PSADPG's entropy diagnostics) --------------------------------------
+
+
+def test_metric_draws_any_column_leaving_out_empty_cells(tmp_path, figures, capsys):
+    d = tmp_path / "psadpg-Acrobot-v1-seed0"
+    d.mkdir()
+    rows = "10,1,-5,10,-5,,\n20,2,-5,10,-5,1.0,0.5\n30,3,-5,10,-5,0.5,0.25\n"
+    (d / "metrics.csv").write_text(HEADER.replace("loss", "entropy,max_prob_frac") + rows)
+    assert main([str(d), "--metric", "entropy", "--out", str(tmp_path / "e.png")]) == 0
+    (ax,) = figures[0].axes
+    assert ax.lines[0].get_xdata().tolist() == [20, 30]
+    assert ax.lines[0].get_ydata().tolist() == [1.0, 0.75]  # mean of the last 100 entropies
+    assert ax.get_ylabel() == "mean entropy of the last 100 episodes"
+
+
+def test_unknown_metric_names_the_columns(tmp_path, capsys):
+    d = write_run(tmp_path / "r", [0, 1], [0, 0])
+    assert main([str(d), "--metric", "entropy", "--out", str(tmp_path / "c.png")]) == 2
+    assert err_line(capsys).endswith(
+        "has no column 'entropy'; it has: step, episode, return, length, mean_return_100, loss"
+    )
+    assert not (tmp_path / "c.png").exists()
+
+
+def test_metric_with_no_values_yet(tmp_path, capsys):
     d = tmp_path / "r"
     d.mkdir()
-    (d / "metrics.csv").write_text(HEADER + "10,1,-5,10,,\n20,2,-5,10,-5,\n")
-    assert read_curve(d)[0].tolist() == [20.0]
+    (d / "metrics.csv").write_text(HEADER + "10,1,-5,10,-5,\n")
+    assert main([str(d), "--metric", "loss", "--out", str(tmp_path / "c.png")]) == 2
+    assert "no finished episodes with a loss" in err_line(capsys)
 
 
 @pytest.mark.parametrize("kind", ["missing", "file", "no_metrics", "binary"])
@@ -296,6 +328,40 @@ def test_bad_run_directories(tmp_path, capsys, kind):
         "binary": "cannot read",
     }[kind].format(d=d) in msg
     assert tree(tmp_path) == before
+
+
+def test_batch_parent_directory_names_the_runs_inside(tmp_path, capsys):
+    """Issue 23: given the folder of a batch, saei-plot names the seed directories to pass."""
+    batch = tmp_path / "runs"
+    seeds = [write_run(batch / f"psadpg-Acrobot-v1-seed{s}", [0, 1], [0, 0]) for s in range(2)]
+    (batch / "notes").mkdir()
+    assert main([str(batch), "--out", str(tmp_path / "c.png")]) == 2
+    assert err_line(capsys).endswith(
+        f"no metrics.csv in {batch}: it holds runs; pass them instead: {seeds[0]} {seeds[1]}"
+    )
+    assert not (tmp_path / "c.png").exists()
+
+
+@pytest.mark.parametrize("where", ["run", "out", "out_dir"])
+def test_name_too_long_is_one_line(tmp_path, capsys, where):
+    """Issue 23 item 5: ENAMETOOLONG in a run directory or --out ends with one line, exit 2."""
+    run = write_run(tmp_path / "run", [0, 10], [-5, -4])
+    argv = {
+        "run": [str(tmp_path / TOO_LONG), "--out", str(tmp_path / "c.png")],
+        "out": [str(run), "--out", str(tmp_path / f"{TOO_LONG}.png")],
+        "out_dir": [str(run), "--out", str(tmp_path / TOO_LONG / "c.png")],
+    }[where]
+    before = tree(tmp_path)
+    assert main(argv) == 2
+    assert "file name too long" in err_line(capsys)
+    assert tree(tmp_path) == before
+
+
+def test_a_long_but_valid_out_name_is_written(tmp_path, capsys):
+    run = write_run(tmp_path / "run", [0, 10], [-5, -4])
+    out = tmp_path / ("c" * 251 + ".png")  # 255 bytes: NAME_MAX on Linux file systems
+    assert main([str(run), "--out", str(out)]) == 0
+    assert out.is_file() and sorted(p.name for p in tmp_path.iterdir()) == [out.name, "run"]
 
 
 # --- --out (items 5 and 10) -----------------------------------------------------------------
@@ -345,9 +411,9 @@ def test_out_replaces_an_existing_figure(tmp_path, run):
     [
         ("c.xyz", "unknown format 'xyz'"),
         ("run/metrics.csv", "unknown format 'csv'"),
-        ("afile/sub.png", "afile is a file, not a directory"),
-        ("afile/a/b/sub.png", "afile is a file, not a directory"),
-        ("missing/dir/c.png", "does not exist"),
+        ("afile/sub.png", "afile: not a directory"),
+        ("afile/a/b/sub.png", "afile/a/b: not a directory"),
+        ("missing/dir/c.png", "missing/dir: no such file or directory"),
         ("adir", "adir.png: it is a directory"),  # .png added, and that is a directory
     ],
 )
@@ -366,18 +432,18 @@ def test_out_read_only_location(tmp_path, run, capsys, monkeypatch):
     d.mkdir()
     real = os.access
     monkeypatch.setattr(
-        plot.os, "access", lambda p, m: False if Path(p) == d and m & os.W_OK else real(p, m)
+        os, "access", lambda p, m: False if Path(p) == d and m & os.W_OK else real(p, m)
     )
     assert main([str(run), "--out", str(d / "c.png")]) == 2
-    assert "ro is not writable (permission denied)" in err_line(capsys)
-    monkeypatch.setattr(plot.os, "access", real)
+    assert "ro: permission denied" in err_line(capsys)
+    monkeypatch.setattr(os, "access", real)
 
     real_statvfs = os.statvfs
 
     class RO:
         f_flag = os.ST_RDONLY
 
-    monkeypatch.setattr(plot.os, "statvfs", lambda p: RO() if Path(p) == d else real_statvfs(p))
+    monkeypatch.setattr(os, "statvfs", lambda p: RO() if Path(p) == d else real_statvfs(p))
     assert main([str(run), "--out", str(d)]) == 2
     assert "read-only file system" in err_line(capsys)
     assert tree(d) == []
@@ -393,10 +459,10 @@ def test_write_failure_leaves_nothing(tmp_path, run, capsys, monkeypatch, where)
     if where == "savefig":
         monkeypatch.setattr(Figure, "savefig", fail)
     else:
-        monkeypatch.setattr(plot.os, "replace", fail)
+        monkeypatch.setattr(os, "replace", fail)
     assert main([str(run), "--out", str(tmp_path / "c.png")]) == 2
     msg = err_line(capsys)
-    assert "cannot write" in msg and "Read-only file system" in msg
+    assert "cannot write" in msg and "read-only file system" in msg
     assert (tmp_path / "c.png").read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.png", "run"]
 
@@ -435,7 +501,7 @@ def err_line_of(err: str) -> str:
 def test_help(capsys):
     assert main(["--help"]) == 0
     out = capsys.readouterr().out
-    assert "--band" in out and "--out" in out
+    assert "--band" in out and "--out" in out and "--metric" in out
 
 
 def test_plot_runs_contract(tmp_path, run):
