@@ -387,3 +387,13 @@ def test_from_env_rejects_a_bad_start_distribution() -> None:
     env.initial_state_distrib = np.array([0.5])
     with pytest.raises(ValueError, match="initial_state_distrib sums to 0.5, expected 1"):
         TabularMDP.from_env(env)
+
+
+def test_saei_mdp_keeps_its_public_names():
+    import saei.mdp
+
+    names = ["FactoredSurrogateMDP", "FloatArray", "IntArray", "PROBABILITY_ATOL", "Solution"]
+    names += ["SurrogateMDP", "TabularMDP", "observation_map"]
+    assert sorted(saei.mdp.__all__) == sorted(names)
+    assert all(hasattr(saei.mdp, name) for name in names)
+    assert isinstance(chain().surrogate(), saei.mdp.SurrogateMDP)
