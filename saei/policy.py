@@ -16,8 +16,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from saei.composite import CompositeSampler
-from saei.sampling import SAMPLINGS, ActionSampler, Sampling, surrogate_sampler
+from saei.composite import CompositeSampler, surrogate_sampler
+from saei.sampling import SAMPLINGS, ActionSampler, Sampling
 from saei.simplex import SimplexNormalization, as_finite_array, validated
 from saei.wrappers import sampler_of
 
