@@ -26,8 +26,11 @@ in ``infos["final_obs"]`` / ``infos["final_info"]``.
 
 from __future__ import annotations
 
+import contextlib
 import functools
-from collections.abc import Callable, Sequence
+import signal
+import threading
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -41,6 +44,10 @@ class EnvSpecError(ValueError):
 
 class ActionSpaceError(TypeError):
     """The environment's actions are not ``Discrete``."""
+
+
+class ObservationSpaceError(TypeError):
+    """The environment's observations are not a space the networks take (``Box``, ``Discrete``)."""
 
 
 MINATAR_PREFIX = "MinAtar/"
@@ -59,14 +66,52 @@ def is_minatar(env_id: str) -> bool:
     return env_id.startswith(MINATAR_PREFIX)
 
 
+@contextlib.contextmanager
+def sigint_deferred() -> Iterator[None]:
+    """Hold back a Ctrl-C (SIGINT) that arrives in the body, then deliver it once the body is done.
+
+    For code that would swallow the ``KeyboardInterrupt``: ``minatar.gym``
+    imports seaborn inside a bare ``except:``, so a Ctrl-C during that (slow)
+    import was lost and the run trained on. Whatever handler was in place
+    receives the held-back signal (by default: ``KeyboardInterrupt`` here).
+    Outside the main thread, where no handler can be set, the body just runs.
+
+    Example:
+        >>> import os
+        >>> try:
+        ...     with sigint_deferred():
+        ...         try:
+        ...             os.kill(os.getpid(), signal.SIGINT)
+        ...         except BaseException:  # swallowed, as a bare except would
+        ...             pass
+        ... except KeyboardInterrupt:
+        ...     print("delivered after the body")
+        delivered after the body
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_DFL if previous is None else previous)
+    if caught:
+        signal.raise_signal(signal.SIGINT)
+
+
 def register_minatar() -> None:
     """Register MinAtar's Gymnasium ids (``MinAtar/<Game>-v0`` and ``-v1``).
+
+    A Ctrl-C during the import interrupts it (:func:`sigint_deferred`).
 
     Raises:
         EnvSpecError: the ``minatar`` package is not installed.
     """
     try:
-        import minatar.gym  # type: ignore[import-untyped]
+        with sigint_deferred():
+            import minatar.gym  # type: ignore[import-untyped]
     except ImportError:
         raise EnvSpecError(
             "MinAtar environments need the minatar package: "
@@ -162,8 +207,11 @@ def make_task_env(env_id: str, **kwargs: Any) -> gym.Env[Any, Any]:
         **kwargs: passed to ``gymnasium.make``.
 
     Raises:
-        EnvSpecError: unknown id (a ``ValueError``).
-        ActionSpaceError: the action space is not ``Discrete`` (a ``TypeError``).
+        EnvSpecError: (a ``ValueError``) unknown id, or one that cannot be
+            built here, e.g. because the module of its entry point is not installed.
+        ActionSpaceError: (a ``TypeError``) the action space is not ``Discrete``.
+        ObservationSpaceError: (a ``TypeError``) the observations are neither
+            ``Box`` nor ``Discrete`` (a ``Tuple``, a ``Dict``, ...).
 
     Example:
         >>> make_task_env("Acrobot-v1").action_space
@@ -182,6 +230,10 @@ the agents need a Discrete action space
         env = gym.make(env_id, **kwargs)
     except gym.error.Error as exc:
         raise EnvSpecError(f"cannot build environment {env_id!r}: {exc}") from None
+    except ImportError as exc:  # the entry point's module (or one it imports) is not installed
+        raise EnvSpecError(
+            f"cannot build environment {env_id!r}: {exc} (is its package installed?)"
+        ) from None
     if not isinstance(env.action_space, gym.spaces.Discrete):
         space = env.action_space
         env.close()
@@ -198,7 +250,9 @@ the agents need a Discrete action space
     if not isinstance(env.observation_space, gym.spaces.Box):
         space = env.observation_space
         env.close()
-        raise TypeError(f"{env_id} has observation space {space}; expected Box or Discrete")
+        raise ObservationSpaceError(
+            f"{env_id} has observation space {space}; the agents need a Box or Discrete one"
+        )
     return env
 
 
@@ -276,12 +330,14 @@ __all__ = [
     "ActionSpaceError",
     "ChannelFirst",
     "EnvSpecError",
+    "ObservationSpaceError",
     "is_atari",
     "is_minatar",
     "make_seed_env",
     "make_seed_envs",
     "make_task_env",
     "register_minatar",
+    "sigint_deferred",
     "step_info",
     "vectorize",
 ]

@@ -40,7 +40,9 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from agents.config import CRITICS
 from agents.ensemble import EnsembleConvStack, EnsembleLinear
+from agents.envs import ObservationSpaceError
 
 #: Conv layers ``(out_channels, kernel, stride)`` by frame size.
 NATURE_CONV = ((32, 8, 4), (64, 4, 2), (64, 3, 1))
@@ -74,7 +76,13 @@ class Encoder(nn.Module):
 
     Args:
         gens: one generator per seed.
-        obs_space: the (single-seed) observation ``Box``.
+        obs_space: the (single-seed) observation ``Box``; a 3-D one is a frame
+            stack ``(C, H, W)`` whose frames must be at least as large as the
+            conv kernels.
+
+    Raises:
+        ObservationSpaceError: (a ``TypeError``) ``obs_space`` is not a ``Box``,
+            or its frames are smaller than the conv encoder's kernels.
 
     Example:
         >>> from agents.ensemble import torch_generator
@@ -86,16 +94,21 @@ class Encoder(nn.Module):
     def __init__(self, gens: Sequence[torch.Generator], obs_space: gym.Space[Any]) -> None:
         super().__init__()
         if not isinstance(obs_space, gym.spaces.Box):
-            raise TypeError(f"expected a Box observation space, got {obs_space}")
+            raise ObservationSpaceError(f"expected a Box observation space, got {obs_space}")
         self.image = is_image_space(obs_space)
         self.scale = 1.0 / 255.0 if obs_space.dtype == np.uint8 else 1.0
         self.conv: EnsembleConvStack | None = None
         if self.image:
             channels, *frame = obs_space.shape
             layers = conv_layers(frame)
-            self.conv = EnsembleConvStack(gens, channels, layers)
             for _, kernel, stride in layers:
+                if min(frame) < kernel:
+                    raise ObservationSpaceError(
+                        f"observation space {obs_space}: its (C, H, W) frames are smaller than "
+                        f"the {kernel}x{kernel} kernel of the conv encoder"
+                    )
                 frame = [(size - kernel) // stride + 1 for size in frame]
+            self.conv = EnsembleConvStack(gens, channels, layers)
             self.out_dim = layers[-1][0] * int(np.prod(frame))
         else:
             self.out_dim = int(np.prod(obs_space.shape))
@@ -253,7 +266,6 @@ class ConcatCritic(nn.Module):
 
 
 Critic = ExpectedCritic | ConcatCritic
-CRITIC_KINDS = ("expected", "concat", "concat-linear")
 
 
 def make_critic(
@@ -263,7 +275,7 @@ def make_critic(
     hidden: int,
     n_actions: int,
 ) -> Critic:
-    """Build the critic named ``kind`` (``expected``, ``concat``, ``concat-linear``).
+    """Build the critic named ``kind``, one of :data:`agents.config.CRITICS`.
 
     Example:
         >>> from agents.ensemble import torch_generator
@@ -278,7 +290,7 @@ def make_critic(
         return ConcatCritic(gens, obs_space, hidden, n_actions, merge)
     if kind == "concat-linear":
         return ConcatCritic(gens, obs_space, hidden, n_actions, None)
-    raise ValueError(f"unknown critic {kind!r}; expected one of {CRITIC_KINDS}")
+    raise ValueError(f"unknown critic {kind!r}; expected one of {CRITICS}")
 
 
 def update_target(target: nn.Module, source: nn.Module, tau: float = 1.0) -> None:
@@ -301,7 +313,6 @@ def update_target(target: nn.Module, source: nn.Module, tau: float = 1.0) -> Non
 
 
 __all__ = [
-    "CRITIC_KINDS",
     "Actor",
     "ConcatCritic",
     "Critic",

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import torch
 
+from agents.config import CRITICS
 from agents.ensemble import (
     EnsembleConv2d,
     EnsembleLinear,
@@ -13,6 +14,7 @@ from agents.ensemble import (
     stack_seeds,
     torch_generator,
 )
+from agents.envs import ObservationSpaceError
 from agents.networks import (
     Actor,
     ConcatCritic,
@@ -76,8 +78,16 @@ def test_concat_critic_merge_activation_and_errors():
     assert make_critic("concat", gens(0), OBS, 64, 3).merge_activation == "tanh"
     assert make_critic("concat", gens(0), FRAMES, 32, 3).merge_activation == "relu"
     assert make_critic("concat-linear", gens(0), OBS, 64, 3).merge_activation is None
-    with pytest.raises(ValueError, match="unknown critic 'bogus'"):
+    with pytest.raises(ValueError, match=r"unknown critic 'bogus'; expected one of \('expected'"):
         make_critic("bogus", gens(0), OBS, 64, 3)
+
+
+@pytest.mark.parametrize("kind", CRITICS)
+@pytest.mark.parametrize("space", [OBS, FRAMES], ids=["vector", "frames"])
+def test_every_critic_kind_of_the_config_is_built(kind, space):
+    critic = make_critic(kind, gens(0, 1), space, 8, 3)
+    obs = torch.zeros(2, 5, *space.shape, dtype=torch.uint8 if space is FRAMES else torch.float32)
+    assert critic(critic.encoder(obs), torch.full((2, 5, 3), 1 / 3)).shape == (2, 5)
 
 
 def test_actor_outputs_a_probability_vector_per_seed():
@@ -96,8 +106,16 @@ def test_encoders_and_image_detection():
     minatar = Encoder(gens(0), GRID)
     assert minatar.out_dim == 16 * 8 * 8
     assert Encoder(gens(0), OBS).out_dim == 6
-    with pytest.raises(TypeError, match="expected a Box observation space"):
+    with pytest.raises(ObservationSpaceError, match="expected a Box observation space"):
         Encoder(gens(0), gym.spaces.Discrete(3))
+
+
+def test_frames_smaller_than_the_conv_kernels_are_refused():
+    for shape in ((4, 2, 10), (4, 10, 2)):
+        with pytest.raises(ObservationSpaceError, match="smaller than the 3x3 kernel"):
+            Encoder(gens(0), gym.spaces.Box(0, 1, shape, np.float32))
+    assert Encoder(gens(0), gym.spaces.Box(0, 1, (4, 3, 3), np.float32)).out_dim == 16
+    assert Encoder(gens(0), gym.spaces.Box(0, 255, (4, 36, 36), np.uint8)).out_dim == 64
 
 
 @pytest.mark.parametrize("space", [OBS, FRAMES, GRID], ids=["vector", "atari", "minatar"])
