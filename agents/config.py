@@ -25,6 +25,7 @@ import dataclasses
 import importlib
 import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal, get_args
 
@@ -37,6 +38,7 @@ CriticKind = Literal["expected", "concat", "concat-linear"]
 Store = Literal["onehot", "probs", "interpolated"]
 Loss = Literal["mse", "huber"]
 Optimizer = Literal["adam", "rmsprop"]
+#: The critic kinds of PSADPG (:func:`agents.networks.make_critic` builds each).
 CRITICS: tuple[str, ...] = get_args(CriticKind)
 STORES: tuple[str, ...] = get_args(Store)
 LOSSES: tuple[str, ...] = get_args(Loss)
@@ -46,6 +48,32 @@ OPTIMIZERS: tuple[str, ...] = get_args(Optimizer)
 RMSPROP_ALPHA = 0.95
 RMSPROP_EPS = 0.01
 RMSPROP_CENTERED = True
+
+#: Seeds are NumPy's: integers in ``[0, SEED_BOUND)``.
+SEED_BOUND = 2**32
+#: The most ``torch_threads`` a config may ask for (see :class:`CommonConfig`).
+MAX_TORCH_THREADS = 256
+
+
+def check_seeds(seeds: Sequence[int]) -> None:
+    """Raise ``ConfigError`` unless every seed is in ``[0, 2**32)`` and none repeats.
+
+    Example:
+        >>> check_seeds([0, 1, 2**32 - 1])
+        >>> check_seeds([0, -1])
+        Traceback (most recent call last):
+        ...
+        agents.config.ConfigError: seed must be in [0, 2**32), got -1
+        >>> check_seeds([3, 3])
+        Traceback (most recent call last):
+        ...
+        agents.config.ConfigError: seeds must be distinct, got [3, 3]
+    """
+    for seed in seeds:
+        if not 0 <= seed < SEED_BOUND:
+            raise ConfigError(f"seed must be in [0, 2**32), got {seed}")
+    if len(set(seeds)) != len(seeds):
+        raise ConfigError(f"seeds must be distinct, got {list(seeds)}")
 
 
 @dataclass
@@ -79,6 +107,10 @@ class CommonConfig:
             returns are always the true ones.
         checkpoint_every: steps between checkpoints (0: only at the end / on a signal).
         torch_threads: ``torch.set_num_threads``; 1 is fastest for these small nets.
+            At most :data:`MAX_TORCH_THREADS` (256): more threads than any CPU
+            has cores gain nothing, and OpenMP crashes when asked for 100000.
+            The bound is fixed, not this machine's core count, so a run's
+            config stays valid on every machine that resumes or evaluates it.
 
     Example:
         >>> CommonConfig().lr, CommonConfig().gamma, CommonConfig().eps_steps
@@ -133,8 +165,11 @@ class CommonConfig:
             value = getattr(self, name)
             if value < 1:
                 raise ConfigError(f"{name} must be >= 1, got {value}")
-        if not 0 <= self.seed < 2**32:
-            raise ConfigError(f"seed must be in [0, 2**32), got {self.seed}")
+        check_seeds([self.seed])
+        if self.torch_threads > MAX_TORCH_THREADS:
+            raise ConfigError(
+                f"torch_threads must be <= {MAX_TORCH_THREADS}, got {self.torch_threads}"
+            )
         for name in ("learning_starts", "eps_steps", "checkpoint_every"):
             value = getattr(self, name)
             if value < 0:
@@ -257,7 +292,6 @@ REGISTRY: dict[str, AlgorithmSpec] = {
     "dqn": AlgorithmSpec(DQNConfig, "agents.dqn:DQN"),
 }
 CONFIGS: dict[str, type[CommonConfig]] = {name: spec.config for name, spec in REGISTRY.items()}
-ALGORITHMS: tuple[str, ...] = tuple(REGISTRY)
 #: A run directory's name, ``ALGO-ENV-seedS`` (``/`` in env ids becomes ``-``).
 RUN_NAME = re.compile(rf"^(?P<algo>{'|'.join(REGISTRY)})-(?P<env>.+)-seed(?P<seed>\d+)$")
 
@@ -337,16 +371,16 @@ def make_config(algo: str, **overrides: Any) -> CommonConfig:
     """Build and validate the config of ``algo`` with ``overrides`` applied.
 
     Args:
-        algo: ``psadpg`` or ``dqn``.
+        algo: a name of :data:`REGISTRY` (``psadpg``, ``dqn``).
         **overrides: field values; unknown names raise ``ConfigError``.
 
     Example:
         >>> make_config("dqn", double=True).double
         True
     """
-    if algo not in CONFIGS:
-        raise ConfigError(f"unknown algorithm {algo!r}; expected one of {ALGORITHMS}")
-    cls = CONFIGS[algo]
+    if algo not in REGISTRY:
+        raise ConfigError(f"unknown algorithm {algo!r}; expected one of {tuple(REGISTRY)}")
+    cls = REGISTRY[algo].config
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(overrides) - names)
     if unknown:
@@ -363,12 +397,14 @@ def config_fields(algo: str) -> list[dataclasses.Field[Any]]:
         >>> "critic" in [f.name for f in config_fields("psadpg")]
         True
     """
-    return list(dataclasses.fields(CONFIGS[algo]))
+    return list(dataclasses.fields(REGISTRY[algo].config))
 
 
 __all__ = [
-    "ALGORITHMS",
     "CONFIGS",
+    "CRITICS",
+    "MAX_TORCH_THREADS",
+    "SEED_BOUND",
     "REGISTRY",
     "RUN_NAME",
     "AlgorithmSpec",
@@ -381,5 +417,6 @@ __all__ = [
     "atari_overrides",
     "minatar_overrides",
     "config_fields",
+    "check_seeds",
     "make_config",
 ]

@@ -1,4 +1,6 @@
-"""``saei-train {psadpg,dqn} [--env ID] [--seed S | --seeds S ...] [--total-steps N] ...``
+"""``saei-train ALGO [--env ID] [--seed S | --seeds S ...] [--total-steps N] ...``
+
+``ALGO`` is one of :data:`agents.config.REGISTRY` (``psadpg``, ``dqn``).
 
 With no flags: PSADPG on Acrobot-v1 with the paper's settings for 200000 steps,
 into ``runs/psadpg-Acrobot-v1-seed0`` (``metrics.csv``, ``summary.json``,
@@ -10,10 +12,17 @@ MinAtar ids (``MinAtar/Breakout-v1``, ...) MinAtar's own DQN settings,
 :func:`agents.config.minatar_overrides`.
 
 ``--seeds 0 1 2 3 4`` trains five independent agents in one process, batched
-(see :mod:`agents.loop`), into one ordinary run directory per seed:
+(see :mod:`agents.loop`), into one ordinary run directory per seed (every
+seed in ``[0, 2**32)``, none twice):
 ``runs/ALGO-ENV-seedS`` by default, ``DIR/ALGO-ENV-seedS`` with ``--out DIR``
-(with ``--seed``, ``--out DIR`` is the run directory itself). The learning
-curve of the seeds together goes to ``runs/ALGO-ENV.png`` (``DIR/...``).
+(with ``--seed``, ``--out DIR`` is the run directory itself; an empty
+``--out`` is refused, since ``--overwrite`` would clear the current directory:
+say ``--out .`` to mean it). The learning curve of the seeds together goes to
+``runs/ALGO-ENV.png`` (``DIR/...``) where matplotlib is installed and an
+episode has finished; the path is printed only when the file was written.
+``--tensorboard DIR`` also logs to TensorBoard, into ``DIR/<run name>``; it is
+refused before any run directory is touched if TensorBoard is not installed or
+``DIR`` cannot be created.
 
 ``--resume`` continues the runs where their checkpoints left them, with the
 checkpoints' settings (it takes ``--env``, ``--seed(s)`` and ``--out`` to find
@@ -23,35 +32,45 @@ before its first checkpoint cannot be resumed).
 
 Exit status: 0 done, 2 bad input (one line on stderr, nothing created or
 overwritten), 130/143 interrupted by SIGINT/SIGTERM (checkpoint saved;
-continue with ``--resume``).
+continue with ``--resume``; a Ctrl-C before training starts, while the env
+or the agent is being built, also ends with one line and 130).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import signal
+import stat
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from agents.checkpoint import CheckpointError
 from agents.config import (
-    ALGORITHMS,
     CRITICS,
     LOSSES,
     OPTIMIZERS,
+    REGISTRY,
     STORES,
     ConfigError,
     atari_overrides,
+    check_seeds,
     config_fields,
     make_config,
     minatar_overrides,
     run_name,
 )
-from agents.envs import ActionSpaceError, EnvSpecError, is_atari, is_minatar
+from agents.envs import (
+    ActionSpaceError,
+    EnvSpecError,
+    ObservationSpaceError,
+    is_atari,
+    is_minatar,
+)
 from agents.loop import COMPILE_MODES, DEVICES, DeviceError, Interrupted, Trainer
-from agents.rundir import RunDirError
+from agents.rundir import RunDirError, os_error_reason, unwritable_reason
 
 _CHOICES = {"critic": CRITICS, "store": STORES, "loss": LOSSES, "optimizer": OPTIMIZERS}
 _SHORT = {"env_id": "--env"}
@@ -60,6 +79,7 @@ INPUT_ERRORS = (
     ConfigError,
     EnvSpecError,
     ActionSpaceError,
+    ObservationSpaceError,
     CheckpointError,
     RunDirError,
     DeviceError,
@@ -79,6 +99,19 @@ def _bool(text: str) -> bool:
     raise argparse.ArgumentTypeError(f"expected true/false, got {text!r}")
 
 
+def _path(text: str) -> Path:
+    if not text:
+        raise argparse.ArgumentTypeError("expected a directory, got '' ('.' is the current one)")
+    return Path(text)
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose errors are one line (argparse's own start with the usage)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (one sub-command per algorithm, flags from the dataclasses).
 
@@ -87,13 +120,11 @@ def build_parser() -> argparse.ArgumentParser:
         >>> args.algo, args.double, args.seeds
         ('dqn', True, [0, 1])
     """
-    parser = argparse.ArgumentParser(
-        prog="saei-train", description="Train PSADPG or DQN (saei agents)."
-    )
-    sub = parser.add_subparsers(dest="algo", required=True, metavar="{psadpg,dqn}")
-    for algo in ALGORITHMS:
+    parser = _Parser(prog="saei-train", description="Train a saei agent.")
+    sub = parser.add_subparsers(dest="algo", required=True)
+    for algo in REGISTRY:
         p = sub.add_parser(algo, help=f"train {algo}", argument_default=argparse.SUPPRESS)
-        p.add_argument("--out", type=Path, help="run directory (--seed) or their parent (--seeds)")
+        p.add_argument("--out", type=_path, help="run directory (--seed) or their parent (--seeds)")
         mode = p.add_mutually_exclusive_group()
         mode.add_argument("--resume", action="store_true", help="continue from the checkpoints")
         mode.add_argument("--overwrite", action="store_true", help="replace runs already there")
@@ -104,7 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
             choices=COMPILE_MODES,
             help="torch.compile the optimiser steps or the whole update (default none)",
         )
-        p.add_argument("--tensorboard", type=Path, help="also log to TensorBoard in this directory")
+        p.add_argument(
+            "--tensorboard", type=_path, help="also log to TensorBoard in this directory"
+        )
         defaults = make_config(algo)
         for f in config_fields(algo):
             default = getattr(defaults, f.name)
@@ -169,6 +202,62 @@ def write_learning_curve(dirs: list[Path], path: Path) -> Path | None:
     return path
 
 
+def _stat(path: Path) -> os.stat_result | None:
+    try:
+        return path.stat()
+    except FileNotFoundError:
+        return None
+
+
+def _uncreatable(path: Path) -> str | None:
+    """Why the directory ``path`` could not be created and written to, or None; creates nothing.
+
+    For a directory that a run makes only once it has claimed (and perhaps
+    cleared) its run directories, so it must be checked before. Each name to be
+    created is held to its file system's ``NAME_MAX``: below a directory that
+    does not exist yet, ``stat`` says only "no such file".
+    """
+    missing, where = [], path.absolute()
+    try:
+        while (st := _stat(where)) is None:
+            missing.append(where.name)
+            where = where.parent
+        name_max = os.pathconf(where, "PC_NAME_MAX")
+    except OSError as exc:  # a name too long, a file in the way, a loop of links, ...
+        return os_error_reason(exc)
+    if not stat.S_ISDIR(st.st_mode):
+        return f"{where} is a file, not a directory"
+    if any(len(os.fsencode(name)) > name_max for name in missing):
+        return f"a name in it is longer than the {name_max} bytes its file system allows"
+    return unwritable_reason(where)
+
+
+def check_tensorboard(path: Path) -> None:
+    """Refuse ``--tensorboard DIR`` before any run directory is claimed (or cleared).
+
+    TensorBoard must be installed, and ``DIR`` must be a directory that can be
+    created and written to; the runs create ``DIR/<run name>`` as they start.
+
+    Raises:
+        ConfigError: one line naming what is wrong.
+
+    Example:
+        >>> check_tensorboard(Path("no/such/" + "x" * 300))
+        Traceback (most recent call last):
+        ...
+        agents.config.ConfigError: --tensorboard no/such/xx...x: a name in it is longer than ...
+    """
+    try:
+        import torch.utils.tensorboard  # noqa: F401
+    except ImportError as exc:
+        raise ConfigError(
+            f'--tensorboard needs TensorBoard: pip install -e ".[tensorboard]" ({exc})'
+        ) from None
+    why = _uncreatable(path)
+    if why is not None:
+        raise ConfigError(f"--tensorboard {path}: {why}")
+
+
 def resolve_config(algo: str, given: dict[str, Any]) -> Any:
     """Paper defaults, then Atari / MinAtar defaults for those ids, then the flags given.
 
@@ -188,7 +277,8 @@ def resolve_config(algo: str, given: dict[str, Any]) -> Any:
     return make_config(algo, **{**base, **overrides})
 
 
-def _train(algo: str, args: dict[str, Any]) -> tuple[list[dict[str, Any]], list[Path]]:
+def _prepare(algo: str, args: dict[str, Any]) -> tuple[Trainer, list[Path]]:
+    """Check the flags, then build the trainer (claiming its run directories)."""
     resume = bool(args.pop("resume", False))
     overwrite = bool(args.pop("overwrite", False))
     options = {
@@ -199,9 +289,12 @@ def _train(algo: str, args: dict[str, Any]) -> tuple[list[dict[str, Any]], list[
     }
     out, many = args.pop("out", None), "seeds" in args
     seeds = args.pop("seeds") if many else [args.pop("seed", 0)]
+    check_seeds(seeds)
     env_id = args.get("env_id", "Acrobot-v1")
     dirs = run_dirs(algo, env_id, seeds, out, many)
     cfg = None if resume else resolve_config(algo, {**args, "seed": seeds[0]})
+    if options["tensorboard"] is not None:
+        check_tensorboard(options["tensorboard"])
     extend = args.get("total_steps") if resume else None
     trainer = Trainer(
         algo, cfg, dirs, None if resume else seeds, resume, overwrite, **options, total_steps=extend
@@ -213,7 +306,7 @@ def _train(algo: str, args: dict[str, Any]) -> tuple[list[dict[str, Any]], list[
             + " ".join(_flag(k) for k in ignored),
             file=sys.stderr,
         )
-    return trainer.run(), dirs
+    return trainer, dirs
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -226,7 +319,12 @@ def main(argv: list[str] | None = None) -> int:
     args = vars(build_parser().parse_args(argv))
     algo = args.pop("algo")
     try:
-        summaries, dirs = _train(algo, args)
+        try:
+            trainer, dirs = _prepare(algo, args)
+        except KeyboardInterrupt:  # a Ctrl-C before the loop's own handler is in place
+            print("saei-train: interrupted by signal 2 before training started", file=sys.stderr)
+            return 128 + signal.SIGINT
+        summaries = trainer.run()
     except INPUT_ERRORS as exc:
         print(f"saei-train: error: {exc}", file=sys.stderr)
         return 2
@@ -240,8 +338,8 @@ def main(argv: list[str] | None = None) -> int:
     if len(dirs) > 1:
         s = summaries[0]
         combined = dirs[0].parent / f"{algo}-{s['env_id'].replace('/', '-')}.png"
-        write_learning_curve(dirs, combined)
-        print(f"learning curve of all seeds -> {combined}")
+        if write_learning_curve(dirs, combined) is not None:
+            print(f"learning curve of all seeds -> {combined}")
     for s, d in zip(summaries, dirs, strict=True):
         mean = s["final_mean_return_100"]
         print(

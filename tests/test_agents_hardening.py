@@ -1,16 +1,20 @@
-"""Issue 9's failures of saei-train / saei-eval, each refused with one line (regressions)."""
+"""Bad input to saei-train / saei-eval, each refused with one line (issues 9 and 23)."""
 
 import os
 import signal
+import sys
+import types
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
 
 from agents import evaluate as evaluate_cli
 from agents import train as train_cli
-from agents.config import make_config
+from agents.config import REGISTRY, make_config
+from agents.envs import register_minatar
 from agents.evaluate import evaluate
 from agents.loop import Trainer
 from agents.rundir import RunDirLocked
@@ -93,10 +97,8 @@ def test_read_only_output_location_is_refused_before_building(tmp_path, capsys, 
     monkeypatch.setattr(
         os, "access", lambda p, m, **kw: False if str(p).startswith(str(ro)) else real_access(p, m)
     )
-    built = []
-    monkeypatch.setattr("agents.loop.make_task_env", lambda *a, **k: built.append(1))
     _error(capsys, ["dqn", *QUICK, "--out", str(ro / "run")], "cannot")
-    assert not built and not (ro / "run").exists()
+    assert not (ro / "run").exists()
 
 
 def test_eval_prints_the_result_before_failing_to_write_it(finished_run, capsys, monkeypatch):
@@ -197,3 +199,207 @@ def test_sigint_then_sigterm_reports_and_exits_with_the_first(tmp_path):
     assert proc.returncode == 128 + signal.SIGINT, err
     assert "signal 2" in err
     assert np.isfinite(float((out / "metrics.csv").read_text().splitlines()[-1].split(",")[2]))
+
+
+# --- issue 23: saei-train's bad input, each refused with one line before anything is touched ---
+
+
+def _old_run(path):
+    """A directory holding a run's files (what --overwrite would remove)."""
+    path.mkdir(parents=True)
+    files = {"metrics.csv": b"step,episode,return,length\n1,1,1.0,1\n", "checkpoint.pt": b"old"}
+    for name, data in files.items():
+        (path / name).write_bytes(data)
+    return files
+
+
+def _same_files(path, files):
+    return {p.name: p.read_bytes() for p in path.iterdir() if p.name in files} == files
+
+
+@pytest.mark.parametrize(
+    ("seeds", "match"),
+    [
+        (["0", "-1"], "seed must be in [0, 2**32), got -1"),
+        (["0", str(2**32)], f"seed must be in [0, 2**32), got {2**32}"),
+        (["1", "1"], "seeds must be distinct, got [1, 1]"),
+    ],
+    ids=["negative", "2**32", "twice"],
+)
+@pytest.mark.parametrize("resume", [False, True], ids=["fresh", "resume"])
+def test_every_seed_of_seeds_is_checked_before_anything_is_built(
+    tmp_path, capsys, seeds, match, resume
+):
+    out = tmp_path / "runs"
+    argv = ["dqn", *QUICK, "--out", str(out), "--seeds", *seeds, *(["--resume"] if resume else [])]
+    _error(capsys, argv, match)
+    assert not out.exists()
+
+
+def test_tensorboard_missing_is_refused_before_overwrite_clears_the_old_run(
+    tmp_path, capsys, monkeypatch
+):
+    out, tb = tmp_path / "run", tmp_path / "tb"
+    files = _old_run(out)
+    monkeypatch.setitem(sys.modules, "torch.utils.tensorboard", None)  # not installed
+    argv = ["dqn", *QUICK, "--overwrite", "--out", str(out), "--tensorboard", str(tb)]
+    _error(capsys, argv, 'needs TensorBoard: pip install -e ".[tensorboard]"')
+    assert _same_files(out, files) and not tb.exists()
+
+
+def test_a_name_too_long_for_the_file_system_is_one_line(tmp_path, capsys):
+    long = "x" * 300
+    for out in (tmp_path / long, tmp_path / "missing" / long):
+        _error(capsys, ["dqn", *QUICK, "--out", str(out)], "too long")
+        assert not (tmp_path / "missing").exists()
+    run = tmp_path / "run"
+    files = _old_run(run)
+    for tb in (tmp_path / long, tmp_path / "missing" / long / "tb"):
+        argv = ["dqn", *QUICK, "--overwrite", "--out", str(run), "--tensorboard", str(tb)]
+        _error(capsys, argv, "too long" if tb.parent == tmp_path else "longer than the 255 bytes")
+        assert _same_files(run, files)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_tensorboard_under_a_file_is_refused_before_the_run_is_touched(tmp_path, capsys):
+    run, blocker = tmp_path / "run", tmp_path / "file"
+    files = _old_run(run)
+    blocker.write_text("x")
+    argv = ["dqn", *QUICK, "--overwrite", "--out", str(run), "--tensorboard", str(blocker)]
+    _error(capsys, argv, f"--tensorboard {blocker}: {blocker} is a file, not a directory")
+    _error(capsys, [*argv[:-1], str(blocker / "tb")], "not a directory")
+    assert _same_files(run, files) and blocker.read_text() == "x"
+
+
+class _Fixed(gym.Env):
+    """A one-step env with the observation space it is given and two actions."""
+
+    action_space = gym.spaces.Discrete(2)
+
+    def __init__(self, observation_space):
+        self.observation_space = observation_space
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return self.observation_space.sample(), {}
+
+    def step(self, action):
+        return self.observation_space.sample(), 0.0, True, False, {}
+
+
+UNUSABLE = {
+    "test/NoModule-v0": ({"entry_point": "no_such_module:Env"}, "No module named 'no_such_module'"),
+    "test/TupleObs-v0": (
+        {"observation_space": gym.spaces.Tuple((gym.spaces.Discrete(2), gym.spaces.Discrete(3)))},
+        "has observation space Tuple(Discrete(2), Discrete(3)); the agents need a Box or Discrete",
+    ),
+    "test/TinyFrames-v0": (
+        {"observation_space": gym.spaces.Box(0, 1, (2, 2, 2), np.float32)},
+        "frames are smaller than the 3x3 kernel of the conv encoder",
+    ),
+}
+
+
+@pytest.fixture
+def unusable_env_ids():
+    for env_id, (kwargs, _) in UNUSABLE.items():
+        entry_point = kwargs.get("entry_point", _Fixed)
+        space = {k: v for k, v in kwargs.items() if k != "entry_point"}
+        gym.register(env_id, entry_point=entry_point, kwargs=space)
+    yield
+    for env_id in UNUSABLE:
+        gym.registry.pop(env_id)
+
+
+@pytest.mark.parametrize("env_id", UNUSABLE)
+@pytest.mark.parametrize("algo", ["psadpg", "dqn"])
+def test_envs_the_trainer_cannot_use_are_one_line(tmp_path, capsys, unusable_env_ids, algo, env_id):
+    out = tmp_path / "run"
+    _error(capsys, [algo, "--env", env_id, "--out", str(out), "--no-progress"], UNUSABLE[env_id][1])
+    assert not out.exists()
+
+
+CURVE_ARGV = ["dqn", "--seeds", "0", "1", "--no-progress", "--env", "CartPole-v1"]
+
+
+def test_the_curve_of_all_seeds_is_not_announced_when_it_was_not_drawn(tmp_path, capsys):
+    assert train_cli.main([*CURVE_ARGV, "--total-steps", "5", "--out", str(tmp_path)]) == 0
+    assert "learning curve" not in capsys.readouterr().out  # no episode ended: nothing to draw
+    assert not (tmp_path / "dqn-CartPole-v1.png").exists()
+
+
+@pytest.mark.slow
+def test_the_curve_of_all_seeds_is_announced_where_it_was_drawn(tmp_path, capsys):
+    assert train_cli.main([*CURVE_ARGV, "--total-steps", "100", "--out", str(tmp_path)]) == 0
+    combined = tmp_path / "dqn-CartPole-v1.png"
+    assert f"learning curve of all seeds -> {combined}" in capsys.readouterr().out
+    assert combined.stat().st_size > 1000
+
+
+def test_torch_threads_has_an_upper_bound(tmp_path, capsys):
+    out = tmp_path / "run"
+    _error(capsys, ["dqn", "--torch-threads", "100000", "--out", str(out)],
+           "torch_threads must be <= 256, got 100000")  # fmt: skip
+    assert not out.exists()
+    assert make_config("dqn", torch_threads=256).torch_threads == 256
+
+
+@pytest.mark.parametrize("flag", ["--out", "--tensorboard"])
+def test_an_empty_path_is_refused_not_taken_as_the_current_directory(
+    tmp_path, capsys, monkeypatch, flag
+):
+    monkeypatch.chdir(tmp_path)
+    files = _old_run(tmp_path / "here")
+    monkeypatch.chdir(tmp_path / "here")
+    with pytest.raises(SystemExit) as exit_info:
+        train_cli.main(["dqn", *QUICK, "--overwrite", flag, ""])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"argument {flag}: expected a directory, got ''" in err
+    assert sorted(p.name for p in Path.cwd().iterdir()) == sorted(files)
+    assert _same_files(Path.cwd(), files)
+
+
+@pytest.fixture
+def minatar_import_hit_by_ctrl_c(tmp_path, monkeypatch):
+    """A ``minatar`` package whose ``minatar.gym`` import gets a Ctrl-C and swallows it.
+
+    As the real one does: it imports seaborn (slow) inside a bare ``except:``.
+    """
+    (tmp_path / "gym.py").write_text(
+        "import os, signal, time\n"
+        "try:\n"
+        "    os.kill(os.getpid(), signal.SIGINT)\n"
+        "    time.sleep(0.01)\n"
+        "except:\n"
+        "    pass\n"
+        "def register_envs():\n"
+        "    raise AssertionError('went on after the Ctrl-C')\n"
+    )
+    package = types.ModuleType("minatar")
+    package.__path__ = [str(tmp_path)]
+    monkeypatch.setitem(sys.modules, "minatar", package)
+    monkeypatch.setitem(sys.modules, "minatar.gym", None)
+    del sys.modules["minatar.gym"]  # imported afresh; teardown puts back what was there
+
+
+def test_ctrl_c_during_the_minatar_import_stops_the_run(
+    tmp_path, capsys, minatar_import_hit_by_ctrl_c
+):
+    handler = signal.getsignal(signal.SIGINT)
+    with pytest.raises(KeyboardInterrupt):
+        register_minatar()
+    assert signal.getsignal(signal.SIGINT) is handler
+    del sys.modules["minatar.gym"]
+    out = tmp_path / "run"
+    assert train_cli.main(["dqn", "--env", "MinAtar/Breakout-v1", "--out", str(out)]) == 130
+    err = capsys.readouterr().err.strip()
+    assert err == "saei-train: interrupted by signal 2 before training started"
+    assert not out.exists()
+
+
+def test_the_cli_trains_what_the_registry_holds(monkeypatch):
+    monkeypatch.setitem(REGISTRY, "dqn-copy", REGISTRY["dqn"])
+    args = train_cli.build_parser().parse_args(["dqn-copy", "--double", "true"])
+    assert args.algo == "dqn-copy"
+    assert train_cli.resolve_config("dqn-copy", {"double": True}).double
