@@ -40,7 +40,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from saei.sampling import ActionSampler, Sampling, Seed
+from saei.sampling import ActionSampler, Sampling, Seed, allowed_actions
 from saei.simplex import FloatArray, ProbabilityMap, validated
 from saei.spaces import ActionLayout
 
@@ -358,10 +358,12 @@ class CompositeSampler:
     Action masks (``mask`` of :meth:`draw`) take the structure of Gymnasium's
     ``space.sample(mask=...)``: a tuple for a ``Tuple``, a dict for a ``Dict``
     (missing keys and ``None`` mean no mask), an ``int8`` array per
-    ``Discrete`` leaf (nonzero: allowed), for ``MultiDiscrete`` one array over
-    all its actions or a tuple of one per component, and for ``MultiBinary``
-    an array of its shape with 0 (the bit must be 0), 1 (must be 1) or 2
-    (free). ``Box`` leaves take no mask.
+    ``Discrete`` leaf (0 or 1 in every entry, 1: allowed, at least one 1), for
+    ``MultiDiscrete`` one array over all its actions or a tuple of one per
+    component (at least one 1 per component), and for ``MultiBinary`` an array
+    of its shape with 0 (the bit must be 0), 1 (must be 1) or 2 (free).
+    ``Box`` leaves take no mask. Any other mask raises ``ValueError`` naming
+    the leaf and the mask.
 
     Args:
         layout: the task space's :class:`CompositeLayout`.
@@ -486,11 +488,19 @@ class CompositeSampler:
         Args:
             masks: the vector info value: Gymnasium stacks arrays, nests dicts
                 (with ``"_key"`` flags) and keeps tuples in an object array.
-            reported: ``infos["_action_mask"]``, which sub-envs reported a mask.
+            reported: which sub-envs' masks to read (``infos["_action_mask"]``).
+
+        Raises:
+            ValueError: a sub-env's mask is refused by :meth:`allowed`; the
+                message starts with its row (sub-env index).
         """
-        return np.stack(
-            [self.allowed(_sub_env(masks, i) if r else None) for i, r in enumerate(reported)]
-        )
+        rows = []
+        for row, read in enumerate(reported):
+            try:
+                rows.append(self.allowed(_sub_env(masks, row) if read else None))
+            except ValueError as error:
+                raise ValueError(f"row {row}: {error}") from None
+        return np.stack(rows)
 
     def _categorical(self, x: FloatArray) -> FloatArray:
         """The inputs of the categorical sampler, ``(..., entries)``, from flat actions."""
@@ -546,13 +556,12 @@ class CompositeSampler:
                     f"received {mask!r}"
                 )
             return np.stack([values != 1, values != 0], axis=-1).reshape(-1)
+        name = f"action mask of the {leaf.space} leaf at path {leaf.path}"
         if values.shape != (hi - lo,):
             raise ValueError(
-                f"action mask of the {leaf.space} leaf at path {leaf.path} must have "
-                f"{hi - lo} entries (one per action), received {mask!r}"
+                f"{name} must have {hi - lo} entries (one per action), received {mask!r}"
             )
-        allowed: NDArray[np.bool_] = values != 0
-        return allowed
+        return allowed_actions(values, mask, self._leaf_layouts[leaf.path].offsets, name)
 
 
 def surrogate_sampler(

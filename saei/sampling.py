@@ -33,6 +33,7 @@ __all__ = [
     "ActionSampler",
     "Sampling",
     "UniformStream",
+    "allowed_actions",
     "index_columns",
     "index_from_uniform",
     "indices_from_uniform",
@@ -124,6 +125,63 @@ class UniformStream:
     def take(self, count: int) -> list[float]:
         """The next ``count`` uniforms of the stream."""
         return [self.next() for _ in range(count)]
+
+
+def allowed_actions(
+    values: NDArray[Any], mask: Any, offsets: Sequence[int], name: str = "action mask"
+) -> NDArray[np.bool_]:
+    """An action mask's ``values`` (rows of one entry per action) as booleans, or ``ValueError``.
+
+    Every entry must equal 0 or 1 (``bool``, integer or float; 1: allowed),
+    Gymnasium's convention: NaN, ``None``, 0.5 or 2 say nothing clear about the
+    action. Every component (of every row) must allow at least one action:
+    otherwise no legal action is left to send to the task.
+
+    Args:
+        values: ``np.asarray`` of the mask, shape ``(..., offsets[-1])``.
+        mask: the mask as received, for the message.
+        offsets: where each component starts, and where the last ends.
+        name: what the mask is, for the message.
+
+    Example:
+        >>> allowed_actions(np.array([0, 1, 1], np.int8), None, (0, 3))
+        array([False,  True,  True])
+        >>> allowed_actions(np.array([1.0, np.nan]), [1.0, float("nan")], (0, 2))
+        Traceback (most recent call last):
+        ...
+        ValueError: action mask must hold 0 or 1 (1: allowed) in every entry, received [1.0, nan]
+        >>> allowed_actions(np.array([1, 0, 0, 0]), [1, 0, 0, 0], (0, 2, 4))
+        Traceback (most recent call last):
+        ...
+        ValueError: action mask allows no action in component 1 (it must allow at least one ...
+    """
+    if values.dtype == np.bool_:
+        allowed: NDArray[np.bool_] = values
+    else:
+        valid = (values == 0) | (values == 1)  # False for NaN, None, strings
+        if not np.all(valid):
+            of_row, shown = _offending_row(values, valid, mask)
+            raise ValueError(
+                f"{name}{of_row} must hold 0 or 1 (1: allowed) in every entry, received {shown!r}"
+            )
+        allowed = np.asarray(values != 0, dtype=np.bool_)
+    choices = np.logical_or.reduceat(allowed, offsets[:-1], axis=-1)
+    if not choices.all():
+        of_row, shown = _offending_row(values, choices, mask)
+        component = int(np.argwhere(~choices)[0][-1])
+        raise ValueError(
+            f"{name}{of_row} allows no action in component {component} (it must allow at "
+            f"least one per component), received {shown!r}"
+        )
+    return allowed
+
+
+def _offending_row(values: NDArray[Any], ok: NDArray[np.bool_], mask: Any) -> tuple[str, Any]:
+    """For a batch of masks, ``" of row i"`` and the values of the first row not ``ok``."""
+    if values.ndim < 2:
+        return "", mask
+    row = int(np.argwhere(~ok)[0][0])
+    return f" of row {row}", values[row]
 
 
 def index_from_uniform(probs: Sequence[float], u: float) -> int:
@@ -338,16 +396,22 @@ class ActionSampler:
 
         Accepts Gymnasium's forms: one array over all actions, or (for
         ``MultiDiscrete``) a tuple with one array per component.
+
+        Raises:
+            ValueError: the mask has another shape, or :func:`allowed_actions`
+                refuses it (an entry that is not 0 or 1, a component with no
+                allowed action).
         """
+        received = mask
         if isinstance(mask, tuple | list) and len(mask) == len(self._blocks) > 1:
             mask = np.concatenate([np.asarray(m) for m in mask], axis=-1)
-        flat: NDArray[np.bool_] = np.asarray(mask) != 0
-        if flat.shape != shape:
+        values = np.asarray(mask)
+        if values.shape != shape:
             raise ValueError(
                 f"action mask must have shape {shape} (one entry per action), "
-                f"received shape {flat.shape}: {mask!r}"
+                f"received shape {values.shape}: {received!r}"
             )
-        return flat
+        return allowed_actions(values, received, self.layout.offsets)
 
     def _choose(self, probs: FloatArray, u: FloatArray | None) -> NDArray[np.int64]:
         """Per-block indices, shape ``(*batch, blocks)``, from ``(size, *batch)`` probs."""

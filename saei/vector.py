@@ -86,11 +86,15 @@ class _SurrogateVectorEnv(VectorActionWrapper):
         Adds ``infos["task_action"]`` (shape ``(num_envs, ...)``) and
         ``infos["action_probs"]`` (``(num_envs, n)``, float64) with their
         ``_``-prefixed masks. Under ``NEXT_STEP`` autoreset a sub-env that is
-        being reset ignores its action, so its ``_task_action`` entry is False.
+        being reset ignores its action, so its ``_task_action`` entry is False
+        (and the mask of its last step is not read).
 
         Raises:
             ValueError: ``actions`` is not a finite array of shape
-                ``(num_envs, n)``; no sub-env is stepped.
+                ``(num_envs, n)``; no sub-env is stepped. Also, after the step,
+                when a sub-env reports an action mask the single-env wrapper
+                refuses (an entry not 0 or 1, a component with nothing
+                allowed); the message names its row.
         """
         task_actions, probs = self.sampler.draw_batch(actions, self._masks, self.num_envs)
         obs, rewards, terminations, truncations, infos = self.env.step(task_actions)
@@ -117,15 +121,22 @@ class _SurrogateVectorEnv(VectorActionWrapper):
         return result
 
     def _read_masks(self, infos: dict[str, Any]) -> NDArray[np.bool_] | None:
+        """The allowed actions per sub-env for the next step, or ``ValueError`` for a bad mask.
+
+        Sub-envs that report no mask allow every action, and so do those whose
+        next action is ignored (under ``NEXT_STEP``, an episode that just
+        ended: its last mask may allow nothing).
+        """
         if not self.respect_action_mask or "action_mask" not in infos:
             return None
-        if isinstance(self.sampler, CompositeSampler):
-            reported_by = infos.get("_action_mask", np.ones(self.num_envs, np.bool_))
-            return self.sampler.vector_masks(infos["action_mask"], reported_by)
-        masks = np.asarray(infos["action_mask"]).reshape(self.num_envs, -1) != 0
         reported = np.asarray(infos.get("_action_mask", np.ones(self.num_envs, np.bool_)))
-        result: NDArray[np.bool_] = np.where(reported[:, None], masks, True)
-        return result
+        if self._next_step_autoreset:
+            reported = reported & ~self._ended
+        if isinstance(self.sampler, CompositeSampler):
+            return self.sampler.vector_masks(infos["action_mask"], reported)
+        masks = np.asarray(infos["action_mask"]).reshape(self.num_envs, -1)
+        used = np.where(reported[:, None], masks, 1)
+        return self.sampler.as_flat_mask(used, (self.num_envs, self.sampler.layout.size))
 
 
 class SurrogateProbabilityVectorEnv(_SurrogateVectorEnv):

@@ -146,7 +146,10 @@ class SurrogateProbabilityEnv(_SurrogateEnv[ObsType], gym.utils.RecordConstructo
     ``info["action_mask"]`` (Gymnasium's Taxi does), the mass of actions masked
     in the current state is removed before sampling; if the allowed actions
     carry no mass, the action is uniform over them. ``info["action_probs"]``
-    shows the masked vector.
+    shows the masked vector. A mask holds 0 or 1 in every entry (1: allowed)
+    and allows at least one action per component; any other mask (NaN or
+    ``None`` entries, all zeros) raises ``ValueError`` naming it at the next
+    step, before the task env is stepped: no legal action is left to send.
 
     Every step adds ``info["task_action"]`` (what the task env received) and
     ``info["action_probs"]`` (the float64 probabilities it was sampled from).

@@ -660,10 +660,11 @@ def test_vector_masks_are_read_per_sub_env_from_gymnasiums_vector_infos():
     envs = gym.vector.SyncVectorEnv([lambda: SpaceEnv(NESTED, [mask]), lambda: SpaceEnv(NESTED)])
     vector = SurrogateProbabilityVectorEnv(envs)
     vector.reset(seed=0)
-    for _ in range(20):
+    for _ in range(20):  # through an autoreset, where the action is ignored
         infos = vector.step(np.stack([NESTED_ACTION] * 2))[-1]
         choice, parts, _ = infos["task_action"]
-        assert choice[0] == 1 and np.all(parts["bits"][0] == 1)
+        if infos["_task_action"][0]:
+            assert choice[0] == 1 and np.all(parts["bits"][0] == 1)
     assert set(choice[1:].tolist()) <= {-1, 0, 1}
     dicts = gym.vector.SyncVectorEnv(
         [lambda: SpaceEnv(SPACES["dict"], [{"press": np.zeros((2, 2), np.int8)}])] * 2
