@@ -12,6 +12,7 @@ Atari); :func:`make` and :func:`make_vec` take wrapper options too.
 from __future__ import annotations
 
 import inspect
+import numbers
 from typing import Any, Final, Literal, overload
 
 import gymnasium as gym
@@ -130,7 +131,7 @@ def make_vec(
     Args:
         env_id: a registered id with a ``Discrete``/``MultiDiscrete`` or composite
             action space.
-        num_envs: number of sub-envs.
+        num_envs: number of sub-envs, an int >= 1 (``TypeError``, ``ValueError``).
         surrogate: ``"probability"`` or ``"logit"``.
         vectorization_mode: as in ``gymnasium.make_vec`` (``"sync"``, ``"async"``,
             ``"vector_entry_point"``).
@@ -143,16 +144,26 @@ def make_vec(
         (Box(0.0, 1.0, (2,), float32), (4, 2))
         >>> envs.close()
     """
+    count = _env_count(num_envs)
     options, env_kwargs = _split_options(surrogate, kwargs)
     envs = gym.make_vec(
         env_id,
-        num_envs=num_envs,
+        num_envs=count,
         vectorization_mode=vectorization_mode,
         vector_kwargs=vector_kwargs,
         **env_kwargs,
     )
     wrapper: Any = _VECTOR_WRAPPERS[surrogate]
     return wrapper(envs, **options)  # type: ignore[no-any-return]
+
+
+def _env_count(num_envs: object) -> int:
+    """``num_envs`` as an int >= 1 (NumPy integers too), else ``TypeError``/``ValueError``."""
+    if isinstance(num_envs, bool) or not isinstance(num_envs, numbers.Integral):
+        raise TypeError(f"num_envs must be an int, received {num_envs!r}")
+    if num_envs < 1:
+        raise ValueError(f"num_envs must be >= 1, received {num_envs!r}")
+    return int(num_envs)
 
 
 def surrogate_id(env_id: str) -> str:

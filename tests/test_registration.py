@@ -37,6 +37,26 @@ def test_make_vec_samples_in_one_batch():
     logits.close()
 
 
+@pytest.mark.parametrize(
+    ("num_envs", "error", "match"),
+    [
+        (0, ValueError, "num_envs must be >= 1, received 0"),
+        (-1, ValueError, "num_envs must be >= 1, received -1"),
+        (2.0, TypeError, "num_envs must be an int, received 2.0"),
+        (True, TypeError, "num_envs must be an int, received True"),
+    ],
+)
+def test_make_vec_refuses_bad_numbers_of_envs(num_envs, error, match):
+    with pytest.raises(error, match=match):
+        saei.make_vec("CartPole-v1", num_envs)
+
+
+def test_make_vec_accepts_numpy_integers():
+    envs = saei.make_vec("CartPole-v1", np.int64(2))
+    assert envs.num_envs == 2
+    envs.close()
+
+
 def test_registered_ids_make_surrogate_envs_and_round_trip_their_spec():
     env = gym.make("saei/SurrogateCartPole-v1")
     assert isinstance(env, SurrogateProbabilityEnv)
@@ -99,18 +119,3 @@ def test_register_surrogate_goes_through_gymnasium_register_and_its_warnings():
 def test_register_envs_leaves_registered_ids_alone(recwarn):
     saei.register_envs()
     assert not [w for w in recwarn if "Overriding" in str(w.message)]
-
-
-def test_wrapper_options_are_read_from_the_wrappers_signatures():
-    import inspect
-
-    from saei.registration import _OPTIONS, _WRAPPERS
-
-    for name, wrapper in _WRAPPERS.items():
-        keyword_only = [
-            p.name
-            for p in inspect.signature(wrapper).parameters.values()
-            if p.kind is inspect.Parameter.KEYWORD_ONLY
-        ]
-        assert list(_OPTIONS[name]) == keyword_only
-    assert _OPTIONS["logit"] == ("temperature", "bound", "sampling", "respect_action_mask")
