@@ -9,7 +9,7 @@ task actions exactly as the task's space defines them.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 from gymnasium import spaces
@@ -97,8 +97,16 @@ class ActionLayout:
         return actions.reshape(indices.shape[:-1] + space.nvec.shape).astype(space.dtype)
 
 
+#: The float32 range a logit box's half-width must lie in: below it float32
+#: rounds towards 0 (1e-50 gives ``Box(-0.0, 0.0)``), above it to ``inf``.
+_FLOAT32_NORMAL: Final = (float(np.finfo(np.float32).tiny), float(np.finfo(np.float32).max))
+
+
 def symmetric_bounds(bound: float) -> tuple[float, float]:
-    """``(-bound, bound)`` for a logit action box, or ``ValueError``.
+    """``(-bound, bound)`` for a float32 logit action box, or ``ValueError``.
+
+    ``bound`` must be a positive finite real within float32's normal range,
+    so that the box neither collapses to a point nor becomes unbounded.
 
     Example:
         >>> symmetric_bounds(5)
@@ -107,6 +115,17 @@ def symmetric_bounds(bound: float) -> tuple[float, float]:
         Traceback (most recent call last):
         ...
         ValueError: bound must be a positive finite float, received -1.0
+        >>> symmetric_bounds(1e39)
+        Traceback (most recent call last):
+        ...
+        ValueError: bound must be a positive finite float within float32's normal range ...
     """
     half_width = positive_finite(bound, "bound")
+    smallest, largest = _FLOAT32_NORMAL
+    if not smallest <= half_width <= largest:
+        raise ValueError(
+            "bound must be a positive finite float within float32's normal range "
+            f"[{np.float32(smallest)!s}, {np.float32(largest)!s}] (the action box is float32), "
+            f"received {bound!r}"
+        )
     return -half_width, half_width

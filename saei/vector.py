@@ -194,7 +194,8 @@ class SurrogateLogitVectorEnv(_SurrogateVectorEnv):
             ``MultiDiscrete`` or composite (task actions and probabilities
             then come in Gymnasium's batched form of that space).
         temperature: a positive float dividing the logits.
-        bound: half-width of the per-env action box.
+        bound: half-width of the per-env action box (a positive finite real
+            within float32's normal range).
         sampling: ``"sample"`` or ``"greedy"``.
         respect_action_mask: honour ``infos["action_mask"]`` where reported.
 

@@ -240,7 +240,8 @@ class SurrogateLogitEnv(_SurrogateEnv[ObsType], gym.utils.RecordConstructorArgs)
             space (a ``MultiBinary`` bit is a logit: ``sigmoid(x / temperature)``).
         temperature: a positive finite real dividing the logits (an ``int``,
             ``float`` or NumPy scalar; not a ``bool``).
-        bound: half-width of the action box (a positive finite real, likewise).
+        bound: half-width of the action box (a positive finite real, likewise,
+            within float32's normal range: the box is float32).
         sampling: ``"sample"`` or ``"greedy"``.
         respect_action_mask: honour ``info["action_mask"]`` if the env gives one.
 

@@ -1,5 +1,6 @@
 """SurrogateProbabilityEnv and SurrogateLogitEnv: the single-env contract."""
 
+import re
 import warnings
 
 import gymnasium as gym
@@ -12,6 +13,7 @@ from hypothesis.extra import numpy as hnp
 
 import saei
 from saei import SurrogateLogitEnv, SurrogateProbabilityEnv
+from saei.vector import SurrogateLogitVectorEnv
 from tests.helpers import ALPHA, TAXI_ID, GridMultiDiscreteEnv, chi_square_pvalue
 
 CHECKED_ENVS = ["CartPole-v1", "Acrobot-v1", TAXI_ID, "FrozenLake-v1"]
@@ -105,6 +107,29 @@ def test_bad_options_are_refused(kwargs, error, match):
 def test_bad_logit_options_are_refused(kwargs, match):
     with pytest.raises(ValueError, match=match):
         SurrogateLogitEnv(gym.make("CartPole-v1"), **kwargs)
+
+
+@pytest.mark.parametrize("bound", [1e-50, 1e-39, 1e39, 2.0**128])
+@pytest.mark.parametrize("vectorised", [False, True], ids=["single", "vector"])
+def test_bounds_that_float32_cannot_hold_are_refused(bound, vectorised):
+    # float32 makes 1e-50 zero, Box(-0.0, 0.0), and 1e39 infinite
+    match = (
+        r"bound must be a positive finite float within float32's normal range "
+        r"\[1.1754944e-38, 3.4028235e\+38\] \(the action box is float32\), received "
+        + re.escape(repr(bound))
+    )
+    with pytest.raises(ValueError, match=match):
+        if vectorised:
+            SurrogateLogitVectorEnv(gym.make_vec("CartPole-v1", num_envs=2), bound=bound)
+        else:
+            SurrogateLogitEnv(gym.make("CartPole-v1"), bound=bound)
+
+
+@pytest.mark.parametrize("bound", [1.2e-38, 3.4e38])
+def test_bounds_at_the_ends_of_float32s_range_are_kept(bound):
+    env = SurrogateLogitEnv(gym.make("CartPole-v1"), bound=bound)
+    assert env.action_space == gym.spaces.Box(-bound, bound, (2,), np.float32)
+    assert 0.0 < env.action_space.high[0] < np.inf
 
 
 def test_every_step_reports_the_task_action_and_the_probabilities():
