@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import re
+import warnings
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -251,3 +254,105 @@ def test_evaluate_on_task_is_reproducible_and_honours_action_masks():
         evaluate_on_task(model, task, n_episodes=0)
     with pytest.raises(ValueError, match="^seed must be an int >= 0 or None, received -1$"):
         evaluate_on_task(model, task, seed=-1)
+
+
+OBS_SPACE = gym.spaces.Box(-1, 1, (1,))
+AGENT_ACTION = np.array([[-0.4, 0.4]], np.float32)  # scale_action([0.3, 0.7])
+
+
+def fill(buffer, n=4):
+    """``n`` identical transitions: agent action [0.3, 0.7], sampled task action 1."""
+    zeros = np.zeros((1, 1), np.float32)
+    for _ in range(n):
+        buffer.add(zeros, zeros, AGENT_ACTION, np.zeros(1), np.zeros(1), [{"task_action": 1}])
+    return buffer
+
+
+def icl_inputs(buffer):
+    """The critic inputs of one minibatch; the replay indices drawn from a fixed stream."""
+    np.random.seed(1)  # noqa: NPY002 - SB3's sample() draws its indices from NumPy's global stream
+    return buffer.sample(32).actions.numpy()
+
+
+def test_store_interpolated_is_icl_and_critic_input_is_its_deprecated_spelling():
+    box = gym.spaces.Box(0, 1, (2,))
+    icl = fill(OneHotReplayBuffer(8, OBS_SPACE, box, store="interpolated", icl_seed=3))
+    x = icl_inputs(icl)
+    # each input lies between the agent's action and the one-hot [-1, 1], with varied weights
+    assert np.all((x[:, 0] >= -1) & (x[:, 0] <= -0.4)) and np.allclose(x.sum(1), 0, atol=1e-6)
+    assert len(np.unique(x[:, 0])) > 1
+    with pytest.warns(
+        DeprecationWarning, match="critic_input=.*deprecated, use store='interpolated'"
+    ):
+        old = fill(OneHotReplayBuffer(8, OBS_SPACE, box, critic_input="interpolated", icl_seed=3))
+    np.testing.assert_array_equal(icl_inputs(old), x)
+    assert old.store == "interpolated"
+    plain = fill(OneHotReplayBuffer(8, OBS_SPACE, box))
+    assert plain.store == "onehot" and set(np.unique(icl_inputs(plain))) == {-1.0, 1.0}
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"store": "probs"}, "store must be one of ('onehot', 'interpolated'), received 'probs'"),
+        (
+            {"critic_input": "x"},
+            "critic_input must be one of ('onehot', 'interpolated'), received 'x'",
+        ),
+    ],
+)
+def test_an_unknown_store_is_refused(kwargs, message):
+    message = message.format(("onehot", "interpolated"))
+    with pytest.raises(ValueError, match=f"^OneHotReplayBuffer: {re.escape(message)}$"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            OneHotReplayBuffer(8, OBS_SPACE, gym.spaces.Box(0, 1, (2,)), **kwargs)
+
+
+def icl_model(seed):
+    return TD3(
+        "MlpPolicy",
+        saei.make("CartPole-v1"),
+        replay_buffer_class=OneHotReplayBuffer,
+        replay_buffer_kwargs={"store": "interpolated"},  # icl_seed left to SB3's seed=
+        policy_kwargs=tiny(),
+        seed=seed,
+        device="cpu",
+    )
+
+
+def test_sb3_seed_reproduces_the_icl_weights_when_icl_seed_is_none():
+    first = icl_inputs(fill(icl_model(seed=5).replay_buffer))
+    again = icl_inputs(fill(icl_model(seed=5).replay_buffer))
+    other = icl_inputs(fill(icl_model(seed=6).replay_buffer))
+    np.testing.assert_array_equal(first, again)
+    assert not np.array_equal(first, other)
+
+
+N_STEP = {"n_steps": 2, "gamma": 0.9}
+
+
+@pytest.mark.parametrize(
+    ("buffer_class", "obs_space", "extra"),
+    [
+        (OneHotNStepReplayBuffer, OBS_SPACE, N_STEP),
+        (OneHotDictReplayBuffer, gym.spaces.Dict({"x": OBS_SPACE}), {}),
+    ],
+    ids=["n-step", "dict"],
+)
+def test_the_n_step_and_dict_buffers_refuse_icl_with_their_own_message(
+    buffer_class, obs_space, extra
+):
+    box = gym.spaces.Box(0, 1, (2,))
+    name = buffer_class.__name__
+    with pytest.raises(ValueError, match=re.escape(
+        f"{name}: store must be one of ('onehot',), received 'interpolated' "
+        "(ICL, store='interpolated', needs OneHotReplayBuffer)"
+    )):  # fmt: skip
+        buffer_class(8, obs_space, box, store="interpolated", **extra)
+    with pytest.raises(TypeError, match=re.escape(
+        f"{name} got icl_seed, which is for store='interpolated' (ICL), "
+        "a store of OneHotReplayBuffer only"
+    )):  # fmt: skip
+        buffer_class(8, obs_space, box, icl_seed=0, **extra)
+    assert buffer_class(8, obs_space, box, store="onehot", **extra).store == "onehot"

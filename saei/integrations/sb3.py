@@ -19,6 +19,7 @@ imports this module.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -166,12 +167,34 @@ def _relabel(
     return one_hot.reshape(np.shape(action)).astype(action.dtype, copy=False)
 
 
+def _resolve_store(owner: type[_OneHotRelabelling], store: str, critic_input: str | None) -> str:
+    """``store``, from the deprecated ``critic_input=`` spelling where given, checked."""
+    name = "store"
+    if critic_input is not None:
+        warnings.warn(
+            f"{owner.__name__}(critic_input=...) is deprecated, use store={critic_input!r}",
+            DeprecationWarning,
+            stacklevel=4,
+        )
+        name, store = "critic_input", critic_input
+    if store not in owner.stores:
+        icl = store == "interpolated"
+        hint = " (ICL, store='interpolated', needs OneHotReplayBuffer)" if icl else ""
+        raise ValueError(
+            f"{owner.__name__}: {name} must be one of {owner.stores}, received {store!r}{hint}"
+        )
+    return store
+
+
 class _OneHotRelabelling(ReplayBuffer):
-    """What the one-hot buffers add to SB3's: the task space's layout and ``add``.
+    """What the one-hot buffers add to SB3's: the task space's layout, ``store`` and ``add``.
 
     Cooperative with every SB3 buffer class that derives from ``ReplayBuffer``
     (placed first among the bases, its ``super()`` calls reach that class).
     """
+
+    #: The values of ``store=`` this buffer implements.
+    stores: tuple[str, ...] = ("onehot",)
 
     def __init__(
         self,
@@ -180,8 +203,16 @@ class _OneHotRelabelling(ReplayBuffer):
         action_space: spaces.Space[Any],
         *args: Any,
         task_action_space: spaces.Space[Any] | None = None,
+        store: str = "onehot",
+        critic_input: str | None = None,
         **kwargs: Any,
     ) -> None:
+        self.store = _resolve_store(type(self), store, critic_input)
+        if "icl_seed" in kwargs:  # OneHotReplayBuffer takes it, so it never gets here
+            raise TypeError(
+                f"{type(self).__name__} got icl_seed, which is for store='interpolated' "
+                "(ICL), a store of OneHotReplayBuffer only"
+            )
         self.layout = _layout_for(action_space, task_action_space)
         super().__init__(buffer_size, observation_space, action_space, *args, **kwargs)
 
@@ -236,14 +267,18 @@ class OneHotReplayBuffer(_OneHotRelabelling):
         handle_timeout_termination: as in SB3.
         task_action_space: the task env's action space (``Discrete``,
             ``MultiDiscrete`` or composite).
-        critic_input: ``"onehot"`` (default) or ``"interpolated"`` (ICL, below).
-        icl_seed: seeds the interpolation weights of ``"interpolated"``.
+        store: ``"onehot"`` (default) or ``"interpolated"`` (ICL, below): the
+            name and values of PSADPG's ``store`` setting.
+        critic_input: deprecated spelling of ``store`` (a ``DeprecationWarning``).
+        icl_seed: seeds the interpolation weights of ``"interpolated"``;
+            ``None`` draws it from NumPy's global stream, which SB3's ``seed=``
+            seeds, so a model built with ``seed=`` reproduces them.
 
     Raises:
         TypeError: ``action_space`` is not a 1-D ``Box``; or, in :meth:`add`,
             an info dict has no ``"task_action"`` (the env is not a surrogate env).
-        ValueError: the task space does not match ``action_space``; or a task
-            action is not in it.
+        ValueError: the task space does not match ``action_space``; ``store`` is
+            not one of the two; or a task action is not in the task space.
 
     Example:
         >>> import saei
@@ -260,13 +295,14 @@ class OneHotReplayBuffer(_OneHotRelabelling):
     With a learner: ``TD3("MlpPolicy", env, replay_buffer_class=OneHotReplayBuffer)``
     (trained in ``tests/test_sb3_buffer.py``, not here: doctests do not train).
 
-    Interpolated critic learning (``critic_input="interpolated"``): DA-AC's
+    Interpolated critic learning (``store="interpolated"``): DA-AC's
     ICL (He, Mahmood & White, "Distributions as Actions", arXiv 2506.16608).
     The buffer also keeps the agent's own action (U_t, in SB3's scaled space,
     as SB3 passes it to ``add``) and every sampled minibatch gives the critic
     ``w * U_t + (1 - w) * one_hot`` with ``w ~ U[0, 1]`` drawn afresh per
     sampled transition (from the buffer's own generator, seeded with
-    ``icl_seed``; it also draws the env index when ``n_envs > 1``). Linear
+    ``icl_seed``; it also draws the env index when ``n_envs > 1``). The
+    n-step and ``Dict`` variants store one-hots only. Linear
     interpolation commutes with SB3's affine scaling, so this is the same
     point in the env's action box. ``actions`` still holds the one-hots.
     For a composite task space only the entries of discrete leaves are
@@ -274,7 +310,7 @@ class OneHotReplayBuffer(_OneHotRelabelling):
     the sampled bit); ``Box`` entries are the agent's action as taken.
 
     >>> icl = OneHotReplayBuffer(8, env.observation_space, env.action_space, device="cpu",
-    ...                          critic_input="interpolated", icl_seed=0)
+    ...                          store="interpolated", icl_seed=0)
     >>> icl.add(obs[None], next_obs[None], agent_action, np.array([reward]),
     ...         np.array([terminated]), [info])
     >>> x = icl.sample(4).actions  # between [-0.4, 0.4] and the one-hot [-1, 1]
@@ -284,8 +320,12 @@ class OneHotReplayBuffer(_OneHotRelabelling):
     Change logs:
      * v0.1.0 - Initially added
      * v0.1.0 - Composite task spaces: every discrete leaf relabelled, ``Box``
-       entries kept as taken (also under ``critic_input="interpolated"``)
+       entries kept as taken (also under ``store="interpolated"``)
+     * v0.1.0 - ``critic_input=`` renamed ``store=``, PSADPG's name (``critic_input=`` is
+       deprecated); with ``icl_seed=None`` SB3's ``seed=`` reproduces the ICL weights
     """
+
+    stores = ("onehot", "interpolated")
 
     def __init__(
         self,
@@ -293,19 +333,18 @@ class OneHotReplayBuffer(_OneHotRelabelling):
         observation_space: spaces.Space[Any],
         action_space: spaces.Space[Any],
         *args: Any,
-        critic_input: str = "onehot",
         icl_seed: int | None = None,
         **kwargs: Any,
     ) -> None:
-        if critic_input not in ("onehot", "interpolated"):
-            raise ValueError(
-                f"critic_input must be 'onehot' or 'interpolated', received {critic_input!r}"
-            )
-        self.critic_input = critic_input
         super().__init__(buffer_size, observation_space, action_space, *args, **kwargs)
         self.agent_actions: NDArray[Any] | None = None
-        if critic_input == "interpolated":
+        if self.store == "interpolated":
             self.agent_actions = np.zeros_like(self.actions)
+            if icl_seed is None:
+                # SB3's seed= seeds the global NumPy stream (set_random_seed) before it
+                # builds the buffer, and samples its replay from that stream; drawing the
+                # ICL seed from it makes seed= reproduce the interpolation weights too.
+                icl_seed = int(np.random.randint(2**32, dtype=np.int64))  # noqa: NPY002
             self.icl_rng = np.random.default_rng(icl_seed)
 
     def add(
@@ -366,6 +405,8 @@ class OneHotNStepReplayBuffer(_OneHotRelabelling, NStepReplayBuffer):
         gamma: discount of those steps (the model's ``gamma``).
         task_action_space: the task env's action space (``Discrete``,
             ``MultiDiscrete`` or composite).
+        store: ``"onehot"`` only: ICL (``"interpolated"``) needs
+            :class:`OneHotReplayBuffer`, and is refused here with a ``ValueError``.
 
     Example:
         >>> import saei
@@ -398,6 +439,8 @@ class OneHotDictReplayBuffer(_OneHotRelabelling, DictReplayBuffer):
         handle_timeout_termination: as in SB3.
         task_action_space: the task env's action space (``Discrete``,
             ``MultiDiscrete`` or composite).
+        store: ``"onehot"`` only: ICL (``"interpolated"``) needs
+            :class:`OneHotReplayBuffer`, and is refused here with a ``ValueError``.
 
     Example:
         >>> obs_space = spaces.Dict({"x": spaces.Box(-1, 1, (3,))})
