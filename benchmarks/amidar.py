@@ -14,11 +14,26 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # `benchmarks` as a script
+
+from agents.evaluate import MAX_EVAL_STEPS
 from agents.plot import plot_runs
+from agents.train import default_out
+from benchmarks.runner import eval_command, run_parts, train_command
+
+
+def commands(algo: str, args: argparse.Namespace) -> Iterator[list[str]]:
+    """Train ``algo`` (resuming its run), then evaluate it greedily."""
+    flags = ["--learning-starts", str(args.learning_starts), "--eps-steps", str(args.steps // 2)]
+    if train := train_command(algo, args.env, [args.seed], args.out, args.steps, flags):
+        yield train
+    run = default_out(algo, args.env, args.seed, args.out)
+    if evaluation := eval_command(run, "greedy", args.eval_episodes, MAX_EVAL_STEPS):
+        yield evaluation
 
 
 def main() -> None:
@@ -31,7 +46,9 @@ def main() -> None:
     parser.add_argument("--algos", nargs="+", default=["psadpg", "dqn"])
     parser.add_argument("--out", type=Path, default=Path("runs/amidar"))
     args = parser.parse_args()
-    dirs = []
+    if failed := run_parts({algo: commands(algo, args) for algo in args.algos})[1]:
+        sys.exit(f"failed: {', '.join(failed)}")
+    dirs = [default_out(algo, args.env, args.seed, args.out) for algo in args.algos]
     lines = [
         f"{args.env}, {args.steps} env steps per algorithm (agent steps, 4 frames each), "
         f"seed {args.seed}, learning starts {args.learning_starts}, epsilon 1 -> 0.01 over "
@@ -41,25 +58,8 @@ def main() -> None:
         "| greedy eval return |",
         "|---|---|---|---|---|",
     ]
-    for algo in args.algos:
-        out = args.out / f"{algo}_seed{args.seed}"
-        summary_path = out / "summary.json"
-        done = summary_path.is_file() and json.loads(summary_path.read_text()).get("complete")
-        if not done:
-            argv = [sys.executable, "-m", "agents.train", algo, "--env", args.env]
-            argv += ["--total-steps", str(args.steps), "--seed", str(args.seed)]
-            argv += ["--learning-starts", str(args.learning_starts)]
-            argv += ["--eps-steps", str(args.steps // 2), "--out", str(out), "--no-progress"]
-            if (out / "checkpoint.pt").exists():
-                argv += ["--resume"]
-            subprocess.run(argv, check=True)
-        if not (out / "eval_greedy.json").is_file():
-            subprocess.run(
-                [sys.executable, "-m", "agents.evaluate", str(out), "--episodes",
-                 str(args.eval_episodes)],
-                check=True,
-            )  # fmt: skip
-        s = json.loads(summary_path.read_text())
+    for algo, out in zip(args.algos, dirs, strict=True):
+        s = json.loads((out / "summary.json").read_text())
         e = json.loads((out / "eval_greedy.json").read_text())
         mean = s["final_mean_return_100"]
         lines.append(
@@ -67,7 +67,6 @@ def main() -> None:
             f"| {'n/a' if mean is None else f'{mean:.1f}'} "
             f"| {e['mean_return']:.1f} +- {e['std_return']:.1f} |"
         )
-        dirs.append(out)
     report = "\n".join(lines) + "\n"
     (args.out / "results.md").write_text(report)
     print(report)

@@ -2,10 +2,11 @@
 
 Each variant is one batched ``saei-train ALGO --seeds ...`` (all its seeds in
 one process, 200000 steps each by default, epsilon annealed over the first
-100000), then ``saei-eval`` with 100 greedy episodes per seed. Resumable: a
-variant whose runs hold checkpoints but are not complete is continued with
-``--resume``, finished runs are skipped, so the script can be re-run after an
-interruption or to re-aggregate.
+100000), then ``saei-eval`` with 100 greedy episodes per seed, through
+:mod:`benchmarks.runner`: a variant whose runs hold checkpoints is continued
+with ``--resume``, finished and evaluated runs are skipped, so the script can
+be re-run after an interruption or to re-aggregate; ``--jobs N`` trains N
+variants at once.
 
     python benchmarks/learning_acrobot.py --seeds 0 1 2 3 4 \
         --variants psadpg:concat dqn --out runs/learning_acrobot
@@ -18,15 +19,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
-import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # `benchmarks` as a script
+
+from agents.evaluate import MAX_EVAL_STEPS
 from agents.plot import plot_runs
 from agents.train import default_out
+from benchmarks.runner import eval_command, evaluated, run_parts, train_command, trained_steps
 
 
 def variant_dirs(variant: str, seeds: list[int], out: Path) -> list[Path]:
@@ -34,29 +38,16 @@ def variant_dirs(variant: str, seeds: list[int], out: Path) -> list[Path]:
     return [default_out(algo, "Acrobot-v1", s, out / variant.replace(":", "_")) for s in seeds]
 
 
-def finished(run: Path, steps: int) -> bool:
-    s = run / "summary.json"
-    if not s.is_file():
-        return False
-    data = json.loads(s.read_text())
-    return bool(data.get("complete")) and data.get("total_steps") == steps
-
-
-def train(variant: str, seeds: list[int], steps: int, out: Path) -> None:
+def commands(variant: str, args: argparse.Namespace) -> Iterator[list[str]]:
+    """Train ``variant``'s seeds (resuming them), then evaluate each run greedily."""
     algo, _, critic = variant.partition(":")
-    dirs = variant_dirs(variant, seeds, out)
-    if all(finished(d, steps) for d in dirs):
-        return
-    argv = [sys.executable, "-m", "agents.train", algo, "--env", "Acrobot-v1", "--seeds"]
-    argv += [str(s) for s in seeds]
-    argv += ["--out", str(out / variant.replace(":", "_")), "--no-progress"]
-    if all((d / "checkpoint.pt").exists() for d in dirs):
-        argv += ["--resume"]
-    else:
-        argv += ["--total-steps", str(steps)] + (["--critic", critic] if critic else [])
-    t = time.time()
-    subprocess.run(argv, check=True)
-    print(f"[{time.strftime('%H:%M:%S')}] {variant}: {time.time() - t:.0f} s", flush=True)
+    out = args.out / variant.replace(":", "_")
+    flags = ["--critic", critic] if critic else []
+    if train := train_command(algo, "Acrobot-v1", args.seeds, out, args.steps, flags):
+        yield train
+    for run in variant_dirs(variant, args.seeds, args.out):
+        if evaluation := eval_command(run, "greedy", args.eval_episodes, MAX_EVAL_STEPS):
+            yield evaluation
 
 
 def main() -> None:
@@ -67,19 +58,11 @@ def main() -> None:
     parser.add_argument("--eval-episodes", type=int, default=100)
     parser.add_argument("--out", type=Path, default=Path("runs/learning_acrobot"))
     parser.add_argument("--report-only", action="store_true", help="only aggregate finished runs")
+    parser.add_argument("--jobs", type=int, default=1, help="variants trained at once")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-
     if not args.report_only:
-        for variant in args.variants:
-            train(variant, args.seeds, args.steps, args.out)
-            for run in variant_dirs(variant, args.seeds, args.out):
-                if not (run / "eval_greedy.json").is_file():
-                    subprocess.run(
-                        [sys.executable, "-m", "agents.evaluate", str(run),
-                         "--episodes", str(args.eval_episodes), "--mode", "greedy"],
-                        check=True,
-                    )  # fmt: skip
+        run_parts({v: commands(v, args) for v in args.variants}, args.jobs)
 
     lines = [
         f"Acrobot-v1, {args.steps} env steps per run, paper settings; greedy evaluation: "
@@ -94,7 +77,8 @@ def main() -> None:
     for variant in args.variants:
         train_r, evals, per, rate, wall = [], [], [], 0.0, 0.0
         for seed, run in zip(args.seeds, variant_dirs(variant, args.seeds, args.out), strict=True):
-            if not finished(run, args.steps) or not (run / "eval_greedy.json").is_file():
+            done = trained_steps(run) == args.steps  # the table is of runs of --steps
+            if not (done and evaluated(run, "greedy", args.eval_episodes, MAX_EVAL_STEPS)):
                 continue
             dirs.append(run)
             s = json.loads((run / "summary.json").read_text())

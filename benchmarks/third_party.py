@@ -45,6 +45,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.noise import NormalActionNoise
 
 import saei
+from saei.evaluation import run_episodes
 from saei.integrations.sb3 import OneHotNStepReplayBuffer, OneHotReplayBuffer, evaluate_on_task
 from saei.integrations.sb3_presets import continuous_preset
 
@@ -92,18 +93,11 @@ def raw_returns(model: BaseAlgorithm, env_id: str, episodes: int) -> list[float]
     """Greedy returns on the raw task; episode k is seeded 10_000 + k."""
     task = gym.make(env_id)
     if isinstance(model, DQN):
-        returns = []
-        for episode in range(episodes):
-            obs, _ = task.reset(seed=10_000 + episode)
-            total, done = 0.0, False
-            while not done:
-                obs, reward, terminated, truncated, _ = task.step(
-                    int(model.predict(obs, deterministic=True)[0])
-                )
-                total += float(reward)
-                done = terminated or truncated
-            returns.append(total)
-        return returns
+
+        def act(obs: Any, info: dict[str, Any]) -> int:
+            return int(model.predict(obs, deterministic=True)[0])
+
+        return run_episodes(task, act, episodes, seed=10_000).returns
     return evaluate_on_task(model, task, n_episodes=episodes, sampling="greedy", seed=10_000)
 
 

@@ -1,0 +1,266 @@
+"""One SB3 seed of the MinAtar benchmark, trained to ``--total-steps`` through SB3's checkpoints.
+
+SB3 DQN trains on the raw env with our DQN's MinAtar settings (MinAtar's
+torso as an SB3 features extractor, centered RMSProp, replay, batch, target
+copies, Huber loss, no gradient clipping, MinAtar's epsilon schedule by
+frames); any other SB3 class (TD3, SAC, ...) through
+``saei.SurrogateProbabilityEnv`` with ``OneHotReplayBuffer``, the same torso,
+optimiser, replay, batch, learning start and gamma, and SB3's defaults for
+the rest. ``--policy MODULE:CLASS`` and ``--kwargs JSON`` (constructor
+arguments over those) make variants; a resumed run keeps its own.
+
+``CheckpointCallback(save_replay_buffer=True)`` saves the model and its
+replay every ``--checkpoint-every`` steps and at the end, the older pair
+removed then. The next invocation loads the newest pair (``load`` and
+``load_replay_buffer``) and learns on: a run stopped early loses the steps
+after its last checkpoint. ``metrics.csv`` gets a row per episode (its rows
+past the checkpoint are dropped on resume), then ``summary.json``, then
+``eval_greedy.json`` and ``eval_sample.json`` as ``saei-eval`` writes them:
+greedy and sampled episodes on the raw env (DQN samples epsilon-greedy at
+MinAtar's final 0.1), seeded from seed + 10000.
+
+    python benchmarks/minatar_sb3.py TD3 --env MinAtar/Breakout-v1 --seed 0 \
+        --out runs/minatar/sb3-td3/sb3-td3-MinAtar-Breakout-v1-seed0 --total-steps 100000
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import importlib
+import json
+import pickle
+import re
+import sys
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import stable_baselines3
+import torch
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+
+import saei
+from agents.config import RMSPROP_ALPHA, RMSPROP_CENTERED, RMSPROP_EPS, minatar_overrides
+from agents.envs import make_task_env
+from agents.schedules import LinearSchedule
+from saei.evaluation import EpisodePolicy, run_episodes
+from saei.integrations.sb3 import OneHotReplayBuffer, deploy
+from saei.sampling import Sampling
+
+PREFIX = "rl_model"  # CheckpointCallback's file names: PREFIX_STEP_steps.zip, ...
+
+
+class MinAtarTorso(BaseFeaturesExtractor):
+    """MinAtar's conv: 16 3x3 filters, stride 1, ReLU, flattened."""
+
+    def __init__(self, space: gym.spaces.Box) -> None:
+        c, h, w = space.shape
+        super().__init__(space, 16 * (h - 2) * (w - 2))
+        self.conv = torch.nn.Conv2d(c, 16, 3, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.relu(self.conv(x.float())).flatten(1)
+
+
+def settings(algo: str, seed: int) -> dict[str, Any]:
+    """The constructor arguments of ``algo`` on MinAtar (see the module docstring)."""
+    o = minatar_overrides()
+    optimiser = {"alpha": RMSPROP_ALPHA, "eps": RMSPROP_EPS, "centered": RMSPROP_CENTERED}
+    policy_kwargs = {"features_extractor_class": MinAtarTorso, "net_arch": [o["hidden"]]}
+    policy_kwargs |= {"optimizer_class": torch.optim.RMSprop, "optimizer_kwargs": optimiser}
+    out = {"learning_rate": o["lr"], "buffer_size": o["buffer_size"], "gamma": o["gamma"]}
+    out |= {"batch_size": o["batch_size"], "learning_starts": o["learning_starts"], "seed": seed}
+    out |= {"train_freq": 1, "gradient_steps": 1, "device": "cpu"}
+    out["policy_kwargs"] = policy_kwargs | {"normalize_images": False}
+    if algo == "DQN":  # its epsilon: epsilon_at
+        return out | {"target_update_interval": o["target_update"], "max_grad_norm": 1e10}
+    return out | {"replay_buffer_class": OneHotReplayBuffer}
+
+
+def epsilon_at(progress_remaining: float, frames: int) -> float:
+    """MinAtar's epsilon at the frame SB3's ``progress_remaining`` stands for in ``learn()``
+    to ``frames`` (SB3's DQN sets its epsilon from this schedule at every step).
+
+    Example:
+        >>> epsilon_at(1.0, 500_000), epsilon_at(0.5, 100_000), epsilon_at(0.0, 500_000)
+        (1.0, 0.55, 0.1)
+    """
+    o = minatar_overrides()
+    step = round((1.0 - progress_remaining) * frames)
+    return LinearSchedule(o["eps_start"], o["eps_end"], o["eps_steps"])(step)
+
+
+def _files(run: Path, step: int) -> tuple[Path, Path]:
+    return run / f"{PREFIX}_{step}_steps.zip", run / f"{PREFIX}_replay_buffer_{step}_steps.pkl"
+
+
+def saved_steps(run: Path) -> list[int]:
+    """The steps at which ``run`` holds a model and a replay buffer, newest first."""
+    names = [re.fullmatch(rf"{PREFIX}_(\d+)_steps\.zip", p.name) for p in run.glob("*.zip")]
+    steps = [int(m[1]) for m in names if m and _files(run, int(m[1]))[1].is_file()]
+    return sorted(steps, reverse=True)
+
+
+class PrunedCheckpoints(CheckpointCallback):
+    """SB3's checkpoints, each older pair removed once a newer one is saved (a replay pickle
+    holds up to 100000 frames)."""
+
+    def _on_step(self) -> bool:
+        super()._on_step()
+        if self.n_calls % self.save_freq == 0:
+            prune(Path(self.save_path))
+        return True
+
+
+def prune(run: Path) -> None:
+    for step in saved_steps(run)[1:]:
+        for path in _files(run, step):
+            path.unlink()
+
+
+def resume(cls: Any, run: Path, env: gym.Env[Any, Any]) -> Any:
+    """The newest checkpoint in ``run`` with its replay buffer; ``None`` without one.
+
+    A pair that does not load (its save cut short by a kill) is removed and the one before it tried.
+    """
+    for step in saved_steps(run):
+        model_file, replay_file = _files(run, step)
+        try:
+            model = cls.load(model_file, env=env, device="cpu")
+            model.load_replay_buffer(replay_file)
+            return model
+        except (EOFError, OSError, ValueError, pickle.UnpicklingError, zipfile.BadZipFile) as exc:
+            print(f"{model_file}: cannot load ({exc}); removed", file=sys.stderr)
+            model_file.unlink()
+            replay_file.unlink()
+    return None
+
+
+class EpisodeLog(BaseCallback):
+    """Appends a ``metrics.csv`` row at each episode's end, from the info SB3's ``Monitor`` adds."""
+
+    def __init__(self, path: Path, episodes: int) -> None:
+        super().__init__()
+        self.path, self.episodes = path, episodes
+
+    def _on_step(self) -> bool:
+        for info in self.locals["infos"]:
+            if "episode" in info:
+                self.episodes += 1
+                ep = info["episode"]
+                with open(self.path, "a") as f:
+                    f.write(f"{self.num_timesteps},{self.episodes},{ep['r']},{ep['l']}\n")
+        return True
+
+
+def keep_rows_to(path: Path, step: int) -> int:
+    """Drop the rows of ``metrics.csv`` after ``step`` (trained again); how many are left.
+
+    Example:
+        >>> import tempfile
+        >>> path = Path(tempfile.mkdtemp()) / "metrics.csv"
+        >>> _ = path.write_text("step,episode,return,length\\n90,1,2.0,90\\n150,2,0.0,60\\n16")
+        >>> keep_rows_to(path, 100), path.read_text()
+        (1, 'step,episode,return,length\\n90,1,2.0,90\\n')
+    """
+    if not path.is_file():
+        path.write_text("step,episode,return,length\n")
+        return 0
+    header, *rows = path.read_text().splitlines(keepends=True)
+    kept = [row for row in rows if row.endswith("\n") and int(row.split(",")[0]) <= step]
+    path.write_text(header + "".join(kept))
+    return len(kept)
+
+
+def train(args: argparse.Namespace) -> Any:
+    """Train (or resume) to ``args.total_steps``; the model."""
+    cls = getattr(stable_baselines3, args.algo)
+    task = make_task_env(args.env)
+    env = task if args.algo == "DQN" else saei.SurrogateProbabilityEnv(task)
+    args.out.mkdir(parents=True, exist_ok=True)
+    model = resume(cls, args.out, env)
+    if model is None:
+        module, _, name = args.policy.rpartition(":")
+        policy = getattr(importlib.import_module(module), name) if module else name
+        model = cls(policy, env, **(settings(args.algo, args.seed) | args.kwargs))
+    if args.algo == "DQN":  # MinAtar's schedule by frames, whatever the stage
+        model.exploration_schedule = functools.partial(epsilon_at, frames=args.total_steps)
+    episodes = keep_rows_to(args.out / "metrics.csv", model.num_timesteps)
+    if model.num_timesteps < args.total_steps:
+        log = EpisodeLog(args.out / "metrics.csv", episodes)
+        saves = PrunedCheckpoints(args.checkpoint_every, str(args.out), save_replay_buffer=True)
+        model.learn(
+            args.total_steps - model.num_timesteps,
+            callback=CallbackList([saves, log]),
+            reset_num_timesteps=False,
+        )
+        model_file, replay_file = _files(args.out, model.num_timesteps)
+        model.save(model_file)
+        model.save_replay_buffer(replay_file)
+        prune(args.out)
+        summary = {"algo": args.algo, "env_id": args.env, "seed": args.seed}
+        summary |= {"total_steps": model.num_timesteps, "episodes": log.episodes}
+        (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return model
+
+
+def policy(model: Any, algo: str, mode: Sampling, seed: int) -> EpisodePolicy:
+    """``model`` acting on the raw task env, greedy or sampled (see the module docstring)."""
+    if algo != "DQN":
+        deployed = deploy(model, sampling=mode, seed=seed)
+        return lambda obs, info: deployed(obs, info.get("action_mask"))
+    rng = np.random.default_rng(seed)
+    eps = 0.0 if mode == "greedy" else minatar_overrides()["eps_end"]
+    n = int(model.action_space.n)
+
+    def act(obs: Any, info: dict[str, Any]) -> int:
+        explore = rng.random() < eps
+        return int(rng.integers(n)) if explore else int(model.predict(obs, deterministic=True)[0])
+
+    return act
+
+
+def evaluate(model: Any, args: argparse.Namespace) -> None:
+    """``eval_greedy.json`` and ``eval_sample.json`` of the trained model, in ``args.out``."""
+    task = make_task_env(args.env)
+    seed = args.seed + 10_000
+    modes: tuple[Sampling, ...] = ("greedy", "sample")
+    for mode in modes:
+        act = policy(model, args.algo, mode, seed)
+        played = run_episodes(task, act, args.eval_episodes, seed=seed, max_steps=args.max_steps)
+        result = {"algo": args.algo, "env_id": args.env, "mode": mode, "seed": seed}
+        result |= {"episodes": args.eval_episodes, "trained_steps": model.num_timesteps}
+        returns = played.returns
+        result |= {"mean_return": float(np.mean(returns)), "std_return": float(np.std(returns))}
+        result |= {"max_steps": args.max_steps, "cut_episodes": played.cut, "returns": returns}
+        (args.out / f"eval_{mode}.json").write_text(json.dumps(result, indent=2) + "\n")
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("algo", choices=("DQN", "TD3", "SAC", "DDPG"), help="DQN: on the raw env")
+    parser.add_argument("--env", required=True, help="a MinAtar id, e.g. MinAtar/Breakout-v1")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, required=True, help="the run directory")
+    parser.add_argument("--total-steps", type=int, required=True)
+    parser.add_argument("--checkpoint-every", type=int, default=10_000)
+    parser.add_argument("--policy", default="MlpPolicy", help="SB3's name, or MODULE:CLASS")
+    parser.add_argument(
+        "--kwargs", type=json.loads, default={}, help="constructor arguments (JSON)"
+    )
+    parser.add_argument("--eval-episodes", type=int, default=10)
+    parser.add_argument("--max-steps", type=int, default=5_000, help="evaluation episodes' cap")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)  # as saei-train: parts share the cores
+    try:
+        evaluate(train(args), args)
+    except KeyboardInterrupt:
+        sys.exit(f"minatar_sb3: interrupted; {args.out} resumes from its last checkpoint")
+
+
+if __name__ == "__main__":
+    main()
