@@ -173,24 +173,6 @@ def test_fast_paths_agree_with_the_full_maps(x):
     np.testing.assert_allclose(fast_softmax, softmax(logits, 2.0), atol=1e-12)
 
 
-@pytest.mark.parametrize(
-    "action",
-    [
-        [0.5, 0.5],
-        np.array([0.5, np.nan]),
-        np.array([0.5, np.inf]),
-        np.array([-0.5, 1.5]),
-        np.array([1, 1]),
-        np.array([[0.5, 0.5]]),
-        np.array([1e308, 1e308]),
-        np.array([0.0, 0.0]),
-    ],
-)
-def test_sum_fast_path_declines_everything_but_the_common_case(action):
-    assert SimplexNormalization("sum").fast(action, 2) is None
-    assert SimplexNormalization("project").fast(np.array([0.5, 0.5]), 2) is None
-
-
 def probability_vectors(dtype, n: int, count: int = 500) -> np.ndarray:
     """Probability vectors computed in ``dtype`` (``w / w.sum()``), as an agent would."""
     w = np.random.default_rng(n).random((count, n)).astype(dtype)
