@@ -48,6 +48,11 @@ class TaskMDP(Protocol):
 
     A protocol rather than the class itself, so that this module does not
     import the one that builds surrogates (``TabularMDP.surrogate``).
+
+    Example:
+        >>> from saei.mdp import TabularMDP
+        >>> isinstance(TabularMDP([[[1.0]]], [[0.0]], gamma=0.5), TaskMDP), isinstance([], TaskMDP)
+        (True, False)
     """
 
     P: FloatArray
