@@ -14,13 +14,17 @@ Atari) and how many episodes were cut, then writes them to
 ``DIR/eval_MODE.json``.
 
 Exit status: 0 done; 2 bad input or a result that could not be written (one
-line on stderr; the result is printed first).
+line on stderr; the result is printed first). Bad input includes a path the
+OS refuses (a name too long, say), a ``checkpoint.pt`` that is a directory, a
+checkpoint whose weights do not fit its own config, and a batch's parent
+directory (the message names the seed directories to pass instead).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import stat
 import sys
 from pathlib import Path
 from typing import Any
@@ -29,13 +33,75 @@ import numpy as np
 import torch
 
 from agents.checkpoint import CheckpointError, atomic_write_bytes, load_checkpoint
-from agents.config import ConfigError
+from agents.config import RUN_NAME, SEED_BOUND, ConfigError
 from agents.envs import ActionSpaceError, EnvSpecError, make_task_env
 from agents.loop import make_agent
+from agents.rundir import os_error_reason
 from saei.evaluation import run_episodes
 
 #: Default episode cap of :func:`evaluate`: ALE's 108000 frames at frame skip 4.
 MAX_EVAL_STEPS = 27_000
+#: How far from the training seed the default evaluation seed lies.
+EVAL_SEED_OFFSET = 10_000
+
+
+def default_seed(training_seed: int, episodes: int) -> int:
+    """The evaluation seed of a run trained with ``training_seed``: that seed + 10000, wrapped.
+
+    Wrapped so that every episode's reset seed (``seed + k``, ``k < episodes``)
+    stays a seed (below ``2**32``; MinAtar's NumPy ``RandomState`` takes no larger).
+
+    Example:
+        >>> default_seed(3, 100), default_seed(2**32 - 1, 2)
+        (10003, 10000)
+    """
+    return (training_seed + EVAL_SEED_OFFSET) % (SEED_BOUND - episodes + 1)
+
+
+def _seed_dirs(parent: Path) -> list[str]:
+    """The run directories of a batch (``ALGO-ENV-seedS``) in ``parent``, sorted."""
+    try:
+        return sorted(str(p) for p in parent.iterdir() if p.is_dir() and RUN_NAME.match(p.name))
+    except OSError:
+        return []
+
+
+def _checkpoint_path(run_dir: Path) -> Path:
+    """``run_dir/checkpoint.pt``, after checking it is a file that the OS lets us reach.
+
+    Raises:
+        CheckpointError: one line: no checkpoint there (naming the seed
+            directories of a batch's parent directory), a path the OS refuses
+            (a name too long, say), or a directory where the file should be.
+    """
+    path = run_dir / "checkpoint.pt"
+    try:
+        mode = path.stat().st_mode
+    except (FileNotFoundError, NotADirectoryError):
+        seeds = _seed_dirs(run_dir)
+        if seeds:
+            raise CheckpointError(
+                f"no checkpoint at {path}: {run_dir} holds the runs of a batch; "
+                f"evaluate one at a time: {' '.join(seeds)}"
+            ) from None
+        raise CheckpointError(f"no checkpoint at {path}") from None
+    except OSError as exc:
+        raise CheckpointError(f"cannot read {path}: {os_error_reason(exc)}") from None
+    if stat.S_ISDIR(mode):
+        raise CheckpointError(f"{path} is a directory, not a checkpoint file")
+    return path
+
+
+def _state_dict_problem(exc: BaseException) -> str:
+    """The first problem of a failed ``load_state_dict``, on one line.
+
+    PyTorch lists every mismatch on a line of its own after a header line.
+    """
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    if not lines:
+        return type(exc).__name__
+    more = f" (and {len(lines) - 2} more)" if len(lines) > 2 else ""
+    return " ".join(lines[:2]) + more
 
 
 def evaluate(
@@ -53,8 +119,10 @@ def evaluate(
         mode: ``greedy`` or ``sample``.
         seed: episode k starts at ``env.reset(seed=seed + k)``
             (:func:`saei.evaluation.run_episodes`, so each episode is
-            reproducible on its own), and ``seed`` also seeds the policy's
-            sampling; default: the training seed + 10000.
+            reproducible on its own; before, one reset seeded the whole
+            stream), and ``seed`` also seeds the policy's sampling; at most
+            ``2**32 - episodes``; default: :func:`default_seed`, the training
+            seed + 10000.
         max_steps: episodes are cut after this many steps; ``cut_episodes``
             counts them.
 
@@ -72,12 +140,15 @@ def evaluate(
         raise ConfigError(f"mode must be 'greedy' or 'sample', got {mode!r}")
     if episodes < 1:
         raise ConfigError(f"episodes must be >= 1, got {episodes}")
-    if seed is not None and not 0 <= seed < 2**32:
-        raise ConfigError(f"seed must be in [0, 2**32), got {seed}")
+    if seed is not None and not 0 <= seed <= SEED_BOUND - episodes:
+        raise ConfigError(
+            f"seed must be in [0, 2**32 - episodes] = [0, {SEED_BOUND - episodes}] "
+            f"(episode k is reset with seed + k), got {seed}"
+        )
     if max_steps < 1:
         raise ConfigError(f"max_steps must be >= 1, got {max_steps}")
     run_dir = Path(run_dir)
-    ckpt = load_checkpoint(run_dir / "checkpoint.pt")
+    ckpt = load_checkpoint(_checkpoint_path(run_dir))
     cfg = ckpt["config"]
     torch.set_num_threads(cfg.torch_threads)
     task_env = make_task_env(cfg.env_id)
@@ -85,9 +156,11 @@ def evaluate(
     try:
         agent.load_state_dicts([ckpt["agent"]], optimizers=False)
     except (KeyError, RuntimeError, ValueError, TypeError) as exc:
-        raise CheckpointError(f"checkpoint {run_dir} does not fit its own config: {exc}") from None
+        raise CheckpointError(
+            f"checkpoint {run_dir} does not fit its own config: {_state_dict_problem(exc)}"
+        ) from None
     env = agent.wrap_env(task_env, sampling=mode)
-    seed = cfg.seed + 10_000 if seed is None else seed
+    seed = default_seed(cfg.seed, episodes) if seed is None else seed
     policy = agent.eval_policy(mode, seed=seed)
     played = run_episodes(
         env, lambda obs, info: policy(obs), episodes, seed=seed, max_steps=max_steps
