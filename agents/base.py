@@ -17,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from agents.config import RMSPROP_ALPHA, RMSPROP_CENTERED, RMSPROP_EPS, CommonConfig
+from agents.config import REGISTRY, RMSPROP_ALPHA, RMSPROP_CENTERED, RMSPROP_EPS, CommonConfig
 from agents.ensemble import clip_grad_norm_per_seed, seed_slice, stack_seeds, torch_generator
 
 
@@ -179,4 +179,27 @@ class Agent:
                 rng.bit_generator.state = s["rng"]
 
 
-__all__ = ["Agent", "td_loss"]
+def make_agent(
+    algo: str,
+    cfg: CommonConfig,
+    seeds: Sequence[int],
+    env: gym.Env[Any, Any],
+    device: torch.device | str = "cpu",
+) -> Agent:
+    """Build the agents of ``algo`` for ``seeds`` on the (single) task env ``env``'s spaces.
+
+    The algorithm's class comes from :data:`agents.config.REGISTRY`.
+
+    Example:
+        >>> from agents.config import make_config
+        >>> from agents.envs import make_task_env
+        >>> make_agent("dqn", make_config("dqn"), [0, 1], make_task_env("Acrobot-v1")).k
+        2
+    """
+    space: Any = env.action_space  # Discrete: agents.envs.make_task_env refuses others
+    cls = REGISTRY[algo].agent_class()
+    agent: Agent = cls(cfg, seeds, env.observation_space, int(space.n), int(space.start), device)
+    return agent
+
+
+__all__ = ["Agent", "make_agent", "td_loss"]

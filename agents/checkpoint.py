@@ -3,12 +3,22 @@
 A checkpoint holds everything one seed's training needs to continue
 bit-for-bit: its config, its slice of the networks and optimiser state, its
 replay contents, every RNG, the env itself (pickled; Atari envs cannot be,
-see :mod:`agents.loop`), the current observation and the loop's counters,
-including the byte length of ``metrics.csv`` when it was written.
+see :mod:`agents.loop`), the current observation and the loop's counters
+(:class:`agents.progress.LoopState`), including the byte length of
+``metrics.csv`` when it was written.
+
+The seeds of a batch advance together: :func:`save_batch` first writes every
+seed's new checkpoint to ``checkpoint.pt.new`` (the old ``checkpoint.pt``
+untouched), then renames each over ``checkpoint.pt``. A complete set of new
+files is the commit point: :func:`load_batch` finishes the renames of a save
+that a crash interrupted after it, and discards the new files of one
+interrupted before it, so a crash at any moment leaves a batch that resumes,
+every seed at the same step.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import importlib
 import importlib.metadata
@@ -16,15 +26,24 @@ import io
 import os
 import pickle
 import platform
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+from gymnasium.vector import SyncVectorEnv
 
+from agents.base import Agent
 from agents.config import CONFIGS, CommonConfig
+from agents.envs import vectorize
+from agents.progress import LoopState
+from agents.replay import FrameReplayBuffer, NStepWriter, SeedReplay
+from agents.rundir import os_error_reason
 
 CHECKPOINT_FORMAT = "saei-agents-checkpoint-v2"
+#: A seed's checkpoint in its run directory, and its next one until the batch commits it.
+CHECKPOINT, PENDING = "checkpoint.pt", "checkpoint.pt.new"
 #: What every checkpoint must hold; anything missing means a damaged file.
 REQUIRED_KEYS = ("format", "algo", "config", "agent", "buffer", "writer", "env", "obs", "loop")
 #: versions(): module -> its distribution, beyond python, torch and numpy.
@@ -37,7 +56,7 @@ VERSIONED_DISTRIBUTIONS = {
 
 
 class CheckpointError(ValueError):
-    """A checkpoint is missing, unreadable, damaged, or belongs to another algorithm."""
+    """A checkpoint is missing, unreadable, damaged, another algorithm's, or cannot be written."""
 
 
 def versions() -> dict[str, str]:
@@ -67,6 +86,8 @@ def versions() -> dict[str, str]:
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` so that a reader sees the old file or the new one, never half.
 
+    The data and the rename are both fsynced, so what was written survives a power cut too.
+
     Example:
         >>> import tempfile
         >>> with tempfile.TemporaryDirectory() as d:
@@ -80,6 +101,15 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)
+    _fsync_dir(path.parent)
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def encode(ckpt: dict[str, Any]) -> bytes:
@@ -179,13 +209,204 @@ def unpickle_env(ckpt: dict[str, Any], path: Path) -> Any:
         ) from None
 
 
+def seed_checkpoint(
+    algo: str,
+    cfg: CommonConfig,
+    agent: Agent,
+    replay: SeedReplay,
+    k: int,
+    env: Any,
+    obs: np.ndarray,
+    loop: dict[str, Any],
+) -> dict[str, Any]:
+    """Seed ``k``'s checkpoint (for :func:`encode`): ``cfg`` is its own config.
+
+    ``env`` is its training env, ``None`` where it cannot be saved (Atari);
+    ``loop`` its :meth:`LoopState.record`.
+    """
+    env_state = None
+    if env is not None:
+        try:
+            env_state = pickle.dumps(env)
+        except Exception:  # noqa: BLE001 - unpicklable env: resume starts a new episode
+            env_state = None
+    writer = replay.writers[k]
+    return {
+        "algo": algo,
+        "config": dataclasses.asdict(cfg),
+        "agent": agent.state_dict(k),
+        "buffer": replay.buffers[k].state_dict(),
+        "writer": writer.state_dict() if isinstance(writer, NStepWriter) else None,
+        "env": env_state,
+        "obs": np.array(obs),
+        "loop": loop,
+    }
+
+
+def save_batch(outs: Sequence[Path], blob: Callable[[int], bytes]) -> None:
+    """Save a checkpoint into each run directory of ``outs``, seed ``k``'s bytes ``blob(k)``.
+
+    They are made one at a time (so one is in memory at once) and all commit together.
+
+    Raises:
+        CheckpointError: one of the files cannot be written (a full disk, no
+            permission: the message names the file and the reason). Before the
+            commit point, every seed keeps its last checkpoint; after it, the
+            next :func:`load_batch` completes the commit.
+    """
+    # Two phases, one extra name: new files beside the old ones need no copy of the old (a
+    # backup per seed would), and their complete set marks the commit point no crash can blur.
+    try:
+        for k, out in enumerate(outs):
+            atomic_write_bytes(out / PENDING, blob(k))
+    except OSError as exc:
+        _discard(outs)
+        raise CheckpointError(
+            f"cannot save checkpoint {out / PENDING}: {os_error_reason(exc)}; "
+            f"the checkpoints before it stay, --resume continues from them"
+        ) from None
+    _commit(outs)
+
+
+def _commit(outs: Iterable[Path]) -> None:
+    for out in outs:
+        try:
+            os.replace(out / PENDING, out / CHECKPOINT)
+            _fsync_dir(out)
+        except OSError as exc:
+            raise CheckpointError(
+                f"cannot commit checkpoint {out / CHECKPOINT}: {os_error_reason(exc)}; "
+                f"the new checkpoints are complete, --resume commits them"
+            ) from None
+
+
+def _discard(outs: Iterable[Path]) -> None:
+    for out in outs:
+        for name in (PENDING, PENDING + ".tmp"):
+            with contextlib.suppress(OSError):
+                (out / name).unlink(missing_ok=True)
+
+
+def _settle(outs: Sequence[Path]) -> None:
+    """Finish a :func:`save_batch` that a crash interrupted after its commit point, else undo it."""
+    pending = [out for out in outs if (out / PENDING).is_file()]
+    if not pending:
+        return
+    new = {load_checkpoint(out / PENDING)["loop"]["step"] for out in pending}
+    done = [load_checkpoint(out / CHECKPOINT)["loop"]["step"] for out in outs if out not in pending]
+    if len(new) == 1 and set(done) <= new:
+        _commit(pending)
+    else:
+        _discard(pending)
+
+
+def load_batch(outs: Sequence[Path], algo: str) -> list[dict[str, Any]]:
+    """The checkpoints of a batch's run directories (see :func:`load_checkpoint`), to resume.
+
+    A save that a crash interrupted is first completed or undone (see the module docstring).
+
+    Raises:
+        CheckpointError: a checkpoint is missing, damaged or from another
+            algorithm; a ``metrics.csv`` is missing or shorter than its
+            checkpoint records; or the seeds were trained apart, to different
+            steps or with different settings.
+    """
+    _settle(outs)
+    ckpts = [load_checkpoint(out / CHECKPOINT, algo) for out in outs]
+    for out, ck in zip(outs, ckpts, strict=True):
+        metrics = out / "metrics.csv"
+        if not metrics.is_file():
+            raise CheckpointError(f"{metrics} is missing; cannot resume")
+        if metrics.stat().st_size < ck["loop"]["metrics_bytes"]:
+            raise CheckpointError(f"{metrics} is shorter than the checkpoint records")
+    steps = sorted({ck["loop"]["step"] for ck in ckpts})
+    if len(steps) > 1:
+        raise CheckpointError(
+            f"the checkpoints are at different steps {steps}; resume each on its own"
+        )
+    first = dataclasses.replace(ckpts[0]["config"], seed=0)
+    for out, ck in zip(outs, ckpts, strict=True):
+        if dataclasses.replace(ck["config"], seed=0) != first:
+            raise CheckpointError(
+                f"{out} was trained with other settings than {outs[0]}; resume it on its own"
+            )
+    return ckpts
+
+
+def restore(
+    ckpts: Sequence[dict[str, Any]],
+    outs: Sequence[Path],
+    agent: Agent,
+    replay: SeedReplay,
+    envs: SyncVectorEnv,
+    settings: dict[str, Any],
+) -> tuple[LoopState, SyncVectorEnv, np.ndarray]:
+    """Put a batch's checkpoints back into its agent, replay and envs: (state, envs, obs).
+
+    Envs saved without their state (Atari's emulators cannot be pickled)
+    start new episodes, seeded from the step, and their unfinished episodes
+    are dropped from the replay (no row is written for them).
+
+    Raises:
+        CheckpointError: a checkpoint does not fit the agent built from its config.
+    """
+    try:
+        agent.load_state_dicts([ck["agent"] for ck in ckpts])
+        for k, ck in enumerate(ckpts):
+            replay.buffers[k].load_state_dict(ck["buffer"])
+            writer = replay.writers[k]
+            if isinstance(writer, NStepWriter) and ck["writer"] is not None:
+                writer.load_state_dict(ck["writer"])
+        state = LoopState.restored([ck["loop"] for ck in ckpts], settings)
+    except (KeyError, RuntimeError, ValueError, TypeError) as exc:
+        raise CheckpointError(
+            f"checkpoint {outs[0]} does not fit its own config: {exc!r}"
+        ) from None
+    saved = [unpickle_env(ck, out) for ck, out in zip(ckpts, outs, strict=True)]
+    if all(env is not None for env in saved):
+        envs.close()
+        return state, vectorize(saved), np.stack([ck["obs"] for ck in ckpts])
+    for buffer, writer in zip(replay.buffers, replay.writers, strict=True):
+        if isinstance(buffer, FrameReplayBuffer):
+            buffer.abandon_episode()
+        elif isinstance(writer, NStepWriter):
+            writer.pending.clear()
+    obs, _ = envs.reset(seed=[s + 1_000_003 * (state.step + 1) for s in agent.seeds])
+    return state, envs, obs
+
+
+def write_run_file(path: Path, data: bytes) -> None:
+    """:func:`atomic_write_bytes`, a failure to write being one line.
+
+    Raises:
+        CheckpointError: ``path`` cannot be written; the message names it and the reason.
+
+    Example:
+        >>> write_run_file(Path("/no/such/dir/summary.json"), b"{}")
+        Traceback (most recent call last):
+        ...
+        agents.checkpoint.CheckpointError: cannot write /no/such/dir/summary.json: no such file ...
+    """
+    try:
+        atomic_write_bytes(path, data)
+    except OSError as exc:
+        raise CheckpointError(f"cannot write {path}: {os_error_reason(exc)}") from None
+
+
 __all__ = [
+    "CHECKPOINT",
     "CHECKPOINT_FORMAT",
+    "PENDING",
     "CheckpointError",
     "atomic_write_bytes",
     "config_from_checkpoint",
     "encode",
+    "load_batch",
     "load_checkpoint",
+    "restore",
+    "save_batch",
+    "seed_checkpoint",
     "unpickle_env",
     "versions",
+    "write_run_file",
 ]

@@ -11,7 +11,8 @@ ones to floating-point noise.
 Each seed writes an ordinary run directory (``metrics.csv``, ``summary.json``,
 ``checkpoint.pt``; see :mod:`agents.metrics` and :mod:`agents.checkpoint`).
 Checkpoints are written every ``checkpoint_every`` steps, at the end and on
-SIGINT/SIGTERM. ``resume`` truncates each ``metrics.csv`` back to what its
+SIGINT/SIGTERM, all seeds' together (a crash at any moment leaves a batch that
+resumes). ``resume`` truncates each ``metrics.csv`` back to what its
 checkpoint recorded, so rows written after the last checkpoint are recomputed,
 never duplicated, and none are lost. Classic-control runs resume bit for bit.
 Atari (ALE) envs do not survive pickling with their emulator state, so a
@@ -23,32 +24,33 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import pickle
 import signal
 import sys
-import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-from agents.base import Agent
+from agents.base import Agent, make_agent
 from agents.checkpoint import (
-    CheckpointError,
-    atomic_write_bytes,
+    CHECKPOINT,
     encode,
-    load_checkpoint,
-    unpickle_env,
+    load_batch,
+    restore,
+    save_batch,
+    seed_checkpoint,
     versions,
+    write_run_file,
 )
-from agents.config import REGISTRY, CommonConfig, ConfigError
-from agents.envs import is_atari, make_seed_envs, make_task_env, step_info, vectorize
+from agents.config import CommonConfig, ConfigError
+from agents.envs import is_atari, make_seed_envs, make_task_env, step_info
 from agents.metrics import MetricsLog
 from agents.networks import is_image_space
+from agents.progress import LoopState
 from agents.replay import FrameReplayBuffer, NStepWriter, ReplayBuffer, SeedReplay
-from agents.rundir import claim_run_dirs
+from agents.rundir import Mode, claim_run_dirs
 from agents.schedules import LinearSchedule
 
 DEVICES = ("auto", "cpu", "cuda")
@@ -91,31 +93,6 @@ def resolve_device(name: str) -> torch.device:
             "--device cuda: CUDA is not available on this machine (torch sees no GPU)"
         )
     return torch.device(name)
-
-
-def make_agent(
-    algo: str,
-    cfg: CommonConfig,
-    seeds: Sequence[int],
-    env: Any,
-    device: torch.device | str = "cpu",
-) -> Agent:
-    """Build the agents of ``algo`` for ``seeds`` on the (single) task env ``env``'s spaces.
-
-    Example:
-        >>> from agents.config import make_config
-        >>> make_agent("dqn", make_config("dqn"), [0, 1], make_task_env("Acrobot-v1")).k
-        2
-    """
-    space = env.action_space
-    return REGISTRY[algo].agent_class()(  # type: ignore[no-any-return]
-        cfg,
-        seeds,
-        env.observation_space,
-        int(space.n),
-        int(space.start),
-        device,
-    )
 
 
 def make_replay(agent: Agent, cfg: CommonConfig, device: torch.device | str = "cpu") -> SeedReplay:
@@ -197,38 +174,34 @@ def check_memory(needed: int, what: str) -> None:
         )
 
 
-@dataclasses.dataclass
-class SeedProgress:
-    """One seed's episode and loss counters (saved in its checkpoint)."""
+def compiled_update(agent: Agent, mode: str) -> Callable[[Any], dict[str, torch.Tensor]]:
+    """``agent.update``, with what ``mode`` (:data:`COMPILE_MODES`) names through ``torch.compile``.
 
-    episode: int = 0
-    recent: list[float] = dataclasses.field(default_factory=list)
-    loss_sums: dict[str, float] = dataclasses.field(default_factory=dict)
-    loss_n: int = 0
-
-    def add_episode(self, ret: float) -> float:
-        """Count an episode; returns the mean of the last 100 returns."""
-        self.episode += 1
-        self.recent = [*self.recent[-99:], ret]
-        return sum(self.recent) / len(self.recent)
-
-    def add_losses(self, losses: dict[str, float]) -> None:
-        """Count one update's losses."""
-        for name, value in losses.items():
-            self.loss_sums[name] = self.loss_sums.get(name, 0.0) + value
-        self.loss_n += 1
-
-    def take_losses(self) -> dict[str, float | None]:
-        """Mean of each loss since the last call (``None`` where no update ran)."""
-        means = {k: (v / self.loss_n if self.loss_n else None) for k, v in self.loss_sums.items()}
-        self.loss_sums = {k: 0.0 for k in self.loss_sums}
-        self.loss_n = 0
-        return means
+    Example:
+        >>> from agents.config import make_config
+        >>> agent = make_agent("dqn", make_config("dqn"), [0], make_task_env("CartPole-v1"))
+        >>> compiled_update(agent, "none") == agent.update
+        True
+    """
+    if mode == "optimizer":
+        for opt in agent.optimizers.values():
+            opt.step = torch.compile(opt.step)  # type: ignore[method-assign,assignment]
+    return torch.compile(agent.update) if mode == "update" else agent.update
 
 
-def _unknown_segment(loop: dict[str, Any]) -> dict[str, Any]:
-    """The one segment of a checkpoint from before segments were kept: its settings unknown."""
-    return {"from_step": 0, "to_step": int(loop["step"]), "wall_time_s": loop["wall_time"]}
+def progress_bar(desc: str, total: int, initial: int) -> Any:
+    """A tqdm progress bar of training steps on stderr, refreshed at most once a second."""
+    from tqdm import tqdm  # type: ignore[import-untyped]
+
+    return tqdm(
+        desc=desc,
+        total=total,
+        initial=initial,
+        unit="step",
+        dynamic_ncols=True,
+        mininterval=1.0,
+        file=sys.stderr,
+    )
 
 
 class Trainer:
@@ -284,36 +257,29 @@ class Trainer:
             raise ConfigError(f"compile must be one of {COMPILE_MODES}, got {compile!r}")
         self.compile = compile
         self.tensorboard = None if tensorboard is None else Path(tensorboard)
-        self.new_total = total_steps
         if resume and overwrite:
             raise ConfigError("resume and overwrite exclude each other")
         if not resume and cfg is None:
             raise ConfigError("a config is needed for a fresh run")
         # Claimed (locked) before anything is built; released by run() or on failure here.
-        self.claims = claim_run_dirs(
-            self.outs,
-            "resume" if resume else "overwrite" if overwrite else "fresh",
-            clear_now=False,
-        )
+        mode: Mode = "resume" if resume else "overwrite" if overwrite else "fresh"
+        self.claims = claim_run_dirs(self.outs, mode, clear_now=False)
         try:
-            self._build(cfg, seeds, resume)
+            self.ckpts = load_batch(self.outs, algo) if resume else None
+            self._build(cfg, seeds, total_steps)
         except BaseException:
             self.claims.release()
             raise
         self.claims.clear()
         self._stop: int | None = None
-        self._past_segments: list[list[dict[str, Any]]] = [[] for _ in self.outs]  # per seed
-        self._segment_start = (0, 0.0)  # (step, wall time) where this invocation began
 
-    def _build(self, cfg: CommonConfig | None, seeds: Sequence[int] | None, resume: bool) -> None:
-        self.ckpts: list[dict[str, Any]] | None = None
-        if resume:
-            self.ckpts = [self._load_for_resume(out) for out in self.outs]
-            cfgs = [ck["config"] for ck in self.ckpts]
-            self._check_lockstep(cfgs)
-            cfg, seeds = cfgs[0], [c.seed for c in cfgs]
-            if self.new_total is not None:
-                cfg = dataclasses.replace(cfg, total_steps=int(self.new_total))
+    def _build(
+        self, cfg: CommonConfig | None, seeds: Sequence[int] | None, total_steps: int | None
+    ) -> None:
+        if self.ckpts is not None:
+            cfg, seeds = self.ckpts[0]["config"], [ck["config"].seed for ck in self.ckpts]
+            if total_steps is not None:
+                cfg = dataclasses.replace(cfg, total_steps=int(total_steps))
         assert cfg is not None
         seeds = [cfg.seed] if seeds is None else [int(s) for s in seeds]
         if len(seeds) != len(self.outs):
@@ -321,179 +287,72 @@ class Trainer:
         if len(set(seeds)) != len(seeds):
             raise ConfigError(f"seeds must be distinct, got {list(seeds)}")
         cfg.validate()
-        self.cfg = cfg
-        self.seeds = seeds
-        self.atari = is_atari(cfg.env_id)
+        self.cfg, self.seeds, self.atari = cfg, seeds, is_atari(cfg.env_id)
         probe = make_task_env(cfg.env_id)
         self.agent = make_agent(self.algo, cfg, self.seeds, probe, self.device)
         probe.close()
         self.envs = make_seed_envs(cfg.env_id, len(seeds), self.agent.wrap_env, cfg.clip_rewards)
         self.replay = make_replay(self.agent, cfg, self.device)
-        self.update = self.agent.update
-        if self.compile == "update":
-            self.update = torch.compile(self.agent.update)
-        elif self.compile == "optimizer":
-            for opt in self.agent.optimizers.values():
-                opt.step = torch.compile(opt.step)  # type: ignore[method-assign,assignment]
+        self.update = compiled_update(self.agent, self.compile)
 
-    def _load_for_resume(self, out: Path) -> dict[str, Any]:
-        ckpt = load_checkpoint(out / "checkpoint.pt", self.algo)
-        metrics = out / "metrics.csv"
-        if not metrics.is_file():
-            raise CheckpointError(f"{metrics} is missing; cannot resume")
-        if metrics.stat().st_size < ckpt["loop"]["metrics_bytes"]:
-            raise CheckpointError(f"{metrics} is shorter than the checkpoint records")
-        return ckpt
-
-    def _check_lockstep(self, cfgs: Sequence[CommonConfig]) -> None:
-        assert self.ckpts is not None
-        steps = {ck["loop"]["step"] for ck in self.ckpts}
-        if len(steps) > 1:
-            raise CheckpointError(
-                f"the checkpoints are at different steps {sorted(steps)}; resume each on its own"
-            )
-        first = dataclasses.replace(cfgs[0], seed=0)
-        for out, c in zip(self.outs, cfgs, strict=True):
-            if dataclasses.replace(c, seed=0) != first:
-                raise CheckpointError(
-                    f"{out} was trained with other settings than {self.outs[0]}; "
-                    "resume it on its own"
-                )
-
-    # --- checkpoints ---------------------------------------------------------
-    def _save(
-        self,
-        step: int,
-        obs: np.ndarray,
-        progress: list[SeedProgress],
-        logs: list[MetricsLog],
-        wall: float,
-        updates: int,
-    ) -> None:
-        blobs = []
-        for k, seed in enumerate(self.seeds):
-            env_state = None
-            if not self.atari:
-                try:
-                    env_state = pickle.dumps(self.envs.envs[k])
-                except Exception:  # noqa: BLE001 - unpicklable env: resume starts a new episode
-                    env_state = None
-            writer = self.replay.writers[k]
-            blobs.append(
-                encode(
-                    {
-                        "algo": self.algo,
-                        "config": dataclasses.asdict(dataclasses.replace(self.cfg, seed=seed)),
-                        "agent": self.agent.state_dict(k),
-                        "buffer": self.replay.buffers[k].state_dict(),
-                        "writer": writer.state_dict() if isinstance(writer, NStepWriter) else None,
-                        "env": env_state,
-                        "obs": np.array(obs[k], copy=True),
-                        "loop": {
-                            "step": step,
-                            "wall_time": wall,
-                            "updates": updates,
-                            "segments": self._segments(k, step, wall),
-                            "progress": dataclasses.asdict(progress[k]),
-                            "metrics_bytes": logs[k].sync(),
-                        },
-                    }
-                )
-            )
-        for out, blob in zip(self.outs, blobs, strict=True):
-            atomic_write_bytes(out / "checkpoint.pt", blob)
-
-    def _segments(self, k: int, step: int, wall: float) -> list[dict[str, Any]]:
-        """Seed k's invocations so far, this one included if it stepped: steps, time, settings."""
-        from_step, from_wall = self._segment_start
-        if step == from_step:
-            return list(self._past_segments[k])
-        this = {
-            "from_step": from_step,
-            "to_step": step,
-            "wall_time_s": wall - from_wall,
+    def _start(self) -> tuple[LoopState, np.ndarray, list[MetricsLog]]:
+        """Fresh start or restore: (state, obs, logs)."""
+        settings = {
             "device": str(self.device),
             "compile": self.compile,
             "seeds_in_batch": len(self.seeds),
         }
-        return [*self._past_segments[k], this]
+        if self.ckpts is None:
+            obs, _ = self.envs.reset(seed=list[int | None](self.seeds))
+            state = LoopState.fresh(len(self.seeds), settings)
+            sizes: list[int | None] = [None] * len(self.seeds)
+        else:
+            parts = self.ckpts, self.outs, self.agent, self.replay, self.envs, settings
+            state, self.envs, obs = restore(*parts)
+            sizes = [ck["loop"]["metrics_bytes"] for ck in self.ckpts]
+        tb = self.tensorboard
+        logs = [
+            MetricsLog(out / "metrics.csv", size, None if tb is None else tb / out.name)
+            for out, size in zip(self.outs, sizes, strict=True)
+        ]
+        return state, obs, logs
+
+    def _save(self, state: LoopState, obs: np.ndarray, logs: list[MetricsLog]) -> None:
+        state.clock()  # the records' training time: this checkpoint's writing excluded
+
+        def blob(k: int) -> bytes:
+            cfg = dataclasses.replace(self.cfg, seed=self.seeds[k])
+            env = None if self.atari else self.envs.envs[k]
+            loop = state.record(k, logs[k].sync())
+            return encode(
+                seed_checkpoint(self.algo, cfg, self.agent, self.replay, k, env, obs[k], loop)
+            )
+
+        save_batch(self.outs, blob)
 
     def _on_signal(self, signum: int, frame: Any) -> None:
         if self._stop is None:  # the first signal is the one reported
             self._stop = signum
 
-    # --- setup ---------------------------------------------------------------
-    def _start(self) -> tuple[int, np.ndarray, list[SeedProgress], list[MetricsLog], float, int]:
-        """Fresh start or restore: (step, obs, progress, logs, wall time, updates)."""
-        tb = self.tensorboard
-        for out in self.outs:
-            out.mkdir(parents=True, exist_ok=True)
-        if self.ckpts is None:
-            logs = [
-                MetricsLog(out / "metrics.csv", None, None if tb is None else tb / out.name)
-                for out in self.outs
-            ]
-            obs, _ = self.envs.reset(seed=list[int | None](self.seeds))
-            return 0, obs, [SeedProgress() for _ in self.seeds], logs, 0.0, 0
-        ckpts = self.ckpts
-        loop = ckpts[0]["loop"]
-        self._past_segments = [
-            list(ck["loop"].get("segments") or [_unknown_segment(ck["loop"])]) for ck in ckpts
-        ]
-        try:
-            self.agent.load_state_dicts([ck["agent"] for ck in ckpts])
-            for k, ck in enumerate(ckpts):
-                self.replay.buffers[k].load_state_dict(ck["buffer"])
-                writer = self.replay.writers[k]
-                if isinstance(writer, NStepWriter) and ck["writer"] is not None:
-                    writer.load_state_dict(ck["writer"])
-            progress = [SeedProgress(**ck["loop"]["progress"]) for ck in ckpts]
-        except (KeyError, RuntimeError, ValueError, TypeError) as exc:
-            raise CheckpointError(
-                f"checkpoint {self.outs[0]} does not fit its own config: {exc!r}"
-            ) from None
-        envs = [unpickle_env(ck, out) for ck, out in zip(ckpts, self.outs, strict=True)]
-        step = int(loop["step"])
-        if all(env is not None for env in envs):
-            self.envs.close()
-            self.envs = vectorize(envs)
-            obs = np.stack([ck["obs"] for ck in ckpts])
-        else:
-            # The envs' state was not saved (Atari): drop the unfinished episodes.
-            for buffer, writer in zip(self.replay.buffers, self.replay.writers, strict=True):
-                if isinstance(buffer, FrameReplayBuffer):
-                    buffer.abandon_episode()
-                elif isinstance(writer, NStepWriter):
-                    writer.pending.clear()
-            obs, _ = self.envs.reset(seed=[s + 1_000_003 * (step + 1) for s in self.seeds])
-        logs = [
-            MetricsLog(
-                out / "metrics.csv",
-                ck["loop"]["metrics_bytes"],
-                None if tb is None else tb / out.name,
-            )
-            for out, ck in zip(self.outs, ckpts, strict=True)
-        ]
-        return step, obs, progress, logs, float(loop["wall_time"]), int(loop["updates"])
-
-    # --- the loop ------------------------------------------------------------
     def run(self) -> list[dict[str, Any]]:
         """Train every seed to ``total_steps``; returns one summary per seed (also on disk).
 
         Raises:
             Interrupted: after SIGINT/SIGTERM, once the checkpoints are saved.
+            CheckpointError: a checkpoint or summary could not be written
+                (the batch's last checkpoints stay).
         """
         cfg, agent, replay = self.cfg, self.agent, self.replay
         torch.set_num_threads(cfg.torch_threads)
-        step, obs, progress, logs, wall, updates = self._start()
-        self._segment_start = (step, wall)
+        state, obs, logs = self._start()
         eps_schedule = LinearSchedule(cfg.eps_start, cfg.eps_end, cfg.eps_steps)
         handlers = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-        pbar = self._progress_bar(step)
-        t0 = time.perf_counter()
+        seeds = f"{len(self.seeds)} seeds" if len(self.seeds) > 1 else f"seed {self.seeds[0]}"
+        desc = f"{self.algo} {cfg.env_id} {seeds}"
+        pbar = progress_bar(desc, cfg.total_steps, state.step) if self.progress else None
         try:
-            while step < cfg.total_steps:
-                eps = eps_schedule(step)
+            while state.step < cfg.total_steps:
+                eps = eps_schedule(state.step)
                 actions = agent.act(obs, eps)
                 next_obs, rewards, terminated, truncated, infos = self.envs.step(actions)
                 done = terminated | truncated
@@ -508,25 +367,28 @@ class Trainer:
                     for k in np.flatnonzero(done):
                         final_next[k] = infos["final_obs"][k]
                 replay.add(obs, stored, rewards, final_next, terminated, truncated)
-                step += 1
+                state.step += 1
+                step = state.step
                 if done.any():
-                    self._log_episodes(infos["final_info"], step, eps, progress, logs, pbar)
+                    state.log_episodes(infos["final_info"], eps, logs)
+                    if pbar is not None:
+                        mean100 = f"{state.mean_return():.1f}"
+                        pbar.set_postfix(mean100=mean100, eps=f"{eps:.3f}", refresh=False)
                 obs = next_obs
                 if step >= cfg.learning_starts and step % cfg.train_freq == 0:
                     losses = {name: v.tolist() for name, v in self.update(replay.sample()).items()}
-                    updates += 1
-                    for i, p in enumerate(progress):
-                        p.add_losses({name: values[i] for name, values in losses.items()})
+                    state.updates += 1
+                    state.add_losses(losses)
                 if step % cfg.target_update == 0:
                     agent.sync_target()
                 if pbar is not None:
                     pbar.update(1)
                 every = cfg.checkpoint_every
                 if step == cfg.total_steps or self._stop is not None or every and step % every == 0:
-                    self._save(step, obs, progress, logs, wall + time.perf_counter() - t0, updates)
+                    self._save(state, obs, logs)
                 if self._stop is not None and step < cfg.total_steps:
-                    raise Interrupted(self._stop, step, [o / "checkpoint.pt" for o in self.outs])
-            wall += time.perf_counter() - t0  # training only: closing the logs draws plots
+                    raise Interrupted(self._stop, step, [o / CHECKPOINT for o in self.outs])
+            return [self._summary(k, state) for k in range(len(self.seeds))]
         finally:
             for s, h in handlers.items():
                 signal.signal(s, h)
@@ -535,74 +397,19 @@ class Trainer:
             for log in logs:
                 log.close()
             self.claims.release()
-        return [self._summary(k, step, progress[k], wall, updates) for k in range(len(self.seeds))]
 
-    def _log_episodes(
-        self,
-        final_info: dict[str, Any],
-        step: int,
-        eps: float,
-        progress: list[SeedProgress],
-        logs: list[MetricsLog],
-        pbar: Any,
-    ) -> None:
-        """One metrics row for each seed whose episode ended at ``step``."""
-        stats = final_info["episode"]
-        for k in np.flatnonzero(final_info["_episode"]):
-            ret, length = float(stats["r"][k]), int(stats["l"][k])
-            mean100 = progress[k].add_episode(ret)
-            means = progress[k].take_losses()
-            loss, actor_loss = means.get("loss"), means.get("actor_loss")
-            logs[k].episode(step, progress[k].episode, ret, length, mean100, eps, loss, actor_loss)
-            logs[k].scalars(step, {n: v for n, v in means.items() if v is not None})
-        if pbar is not None:
-            mean = np.mean([sum(p.recent) / len(p.recent) for p in progress if p.recent])
-            pbar.set_postfix(mean100=f"{mean:.1f}", eps=f"{eps:.3f}", refresh=False)
-
-    def _progress_bar(self, step: int) -> Any:
-        if not self.progress:
-            return None
-        from tqdm import tqdm  # type: ignore[import-untyped]
-
-        seeds = f"{len(self.seeds)} seeds" if len(self.seeds) > 1 else f"seed {self.seeds[0]}"
-        return tqdm(
-            total=self.cfg.total_steps,
-            initial=step,
-            unit="step",
-            dynamic_ncols=True,
-            mininterval=1.0,
-            desc=f"{self.algo} {self.cfg.env_id} {seeds}",
-            file=sys.stderr,
-        )
-
-    def _summary(
-        self, k: int, step: int, progress: SeedProgress, wall: float, updates: int
-    ) -> dict[str, Any]:
+    def _summary(self, k: int, state: LoopState) -> dict[str, Any]:
         cfg = dataclasses.replace(self.cfg, seed=self.seeds[k])
-        recent = progress.recent
         summary = {
             "algo": self.algo,
             "env_id": cfg.env_id,
             "seed": cfg.seed,
-            "total_steps": step,
-            "episodes": progress.episode,
-            "final_mean_return_100": (sum(recent) / len(recent)) if recent else None,
-            # over all segments of a resumed run (training time only, setup excluded),
-            # per seed; the batch as a whole made seeds_in_batch times as many
-            "env_steps_per_s": step / wall if wall > 0 else None,
-            "wall_time_s": wall,
-            "updates": updates,
-            "complete": step >= cfg.total_steps,
-            "seeds_in_batch": len(self.seeds),
-            "device": str(self.device),
-            "compile": self.compile,
-            # one entry per invocation (a resumed run has several); device and
-            # compile above are the last one's
-            "segments": self._segments(k, step, wall),
+            **state.summary(k, cfg.total_steps),
             "config": dataclasses.asdict(cfg),
             "versions": versions(),
         }
-        (self.outs[k] / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        text = json.dumps(summary, indent=2) + "\n"
+        write_run_file(self.outs[k] / "summary.json", text.encode())
         return summary
 
 
@@ -611,7 +418,6 @@ __all__ = [
     "DEVICES",
     "DeviceError",
     "Interrupted",
-    "SeedProgress",
     "Trainer",
     "make_agent",
     "make_replay",

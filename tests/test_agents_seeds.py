@@ -1,7 +1,6 @@
 """K seeds in one process: independence from the seed trained alone, resume, devices, logging."""
 
 import csv
-import dataclasses
 import json
 import signal
 from pathlib import Path
@@ -11,7 +10,7 @@ import pytest
 import torch
 
 from agents import train as train_cli
-from agents.checkpoint import encode, load_checkpoint
+from agents.checkpoint import load_checkpoint
 from agents.config import make_config
 from agents.loop import DeviceError, Interrupted, Trainer, resolve_device
 
@@ -191,19 +190,6 @@ def test_compiled_rmsprop_steps_train_psadpg_like_the_eager_ones(tmp_path):
         a = np.array([float(r[column]) for r in eager if r[column]])
         b = np.array([float(r[column]) for r in compiled if r[column]])
         assert len(a) > 0 and np.allclose(a, b, rtol=1e-4, atol=1e-6), np.abs(a - b).max()
-
-
-def test_a_checkpoint_from_before_segments_resumes_as_one_segment_of_unknown_settings(tmp_path):
-    out = tmp_path / "run"
-    _train("dqn", [out], [0], total_steps=400)
-    ckpt = load_checkpoint(out / "checkpoint.pt")
-    del ckpt["loop"]["segments"]
-    ckpt["config"] = dataclasses.asdict(ckpt["config"])
-    (out / "checkpoint.pt").write_bytes(encode(ckpt))
-    summary = Trainer("dqn", None, [out], resume=True, total_steps=800, progress=False).run()[0]
-    old, new = summary["segments"]
-    assert old == {"from_step": 0, "to_step": 400, "wall_time_s": ckpt["loop"]["wall_time"]}
-    assert (new["from_step"], new["to_step"], new["compile"]) == (400, 800, "none")
 
 
 def test_seeds_trained_apart_keep_their_own_segments_when_resumed_together(tmp_path):
