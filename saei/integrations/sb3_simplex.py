@@ -36,11 +36,10 @@ Example:
     >>> from stable_baselines3 import TD3
     >>> from saei.integrations.sb3 import OneHotReplayBuffer
     >>> env = saei.make("CartPole-v1")
-    >>> model = TD3(SimplexTD3Policy, env, replay_buffer_class=OneHotReplayBuffer,
-    ...             learning_starts=50, seed=0).learn(100)
-    >>> p = model.predict(env.reset(seed=0)[0])[0]
-    >>> bool(abs(p.sum() - 1.0) < 1e-5)
-    True
+    >>> model = TD3(SimplexTD3Policy, env, replay_buffer_class=OneHotReplayBuffer, seed=0)
+    >>> p = model.predict(env.reset(seed=0)[0])[0]  # what the env samples from
+    >>> bool(abs(p.sum() - 1.0) < 1e-5), type(model.critic).__name__
+    (True, '_EntropyBonusCritic')
 """
 
 from __future__ import annotations

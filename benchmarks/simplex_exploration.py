@@ -1,0 +1,83 @@
+"""SB3 TD3 + SimplexTD3Policy on CartPole-v1: which exploration, measured over seeds.
+
+Variants (``--variants``): ``none`` (the env's categorical draw only, as DA-AC),
+``floor`` (:class:`SimplexFloorNoise`, eps 1 -> 0.05 over the first half of
+the steps), ``entropy`` (``ent_coef`` 0.05 in the actor's objective) and
+``floor+entropy``. Each seed trains ``--steps`` steps through
+``saei.make("CartPole-v1")`` with ``OneHotReplayBuffer`` and the settings of
+:func:`saei.integrations.sb3_presets.continuous_preset` and is evaluated
+greedily on the raw env (``evaluate_on_task``, 10 episodes). Results are kept
+per (variant, seed) in ``--out`` (JSON), so a rerun only trains what is missing.
+
+    python benchmarks/simplex_exploration.py --seeds 0 1 2 --steps 10000
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import saei  # noqa: E402
+from saei.integrations.sb3 import OneHotReplayBuffer, evaluate_on_task  # noqa: E402
+from saei.integrations.sb3_presets import continuous_preset  # noqa: E402
+from saei.integrations.sb3_simplex import SimplexFloorNoise, SimplexTD3Policy  # noqa: E402
+
+VARIANTS = ("none", "floor", "entropy", "floor+entropy")
+
+
+def train(variant: str, seed: int, steps: int) -> dict[str, Any]:
+    """Train one seed of ``variant``; greedy returns on the raw env and the wall time."""
+    from stable_baselines3 import TD3
+
+    env = saei.make("CartPole-v1")
+    noise = (
+        SimplexFloorNoise(env.action_space, 1.0, 0.05, steps // 2) if "floor" in variant else None
+    )
+    ent_coef = 0.05 if "entropy" in variant else 0.0
+    t0 = time.perf_counter()
+    settings = continuous_preset(
+        seed=seed,
+        learning_starts=1000,
+        action_noise=noise,
+        replay_buffer_class=OneHotReplayBuffer,
+    )
+    settings["policy_kwargs"]["ent_coef"] = ent_coef
+    model = TD3(SimplexTD3Policy, env, **settings).learn(steps)
+    returns = evaluate_on_task(model, gym.make("CartPole-v1"), n_episodes=10, seed=10_000)
+    return {"greedy": float(np.mean(returns)), "seconds": time.perf_counter() - t0}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS))
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    parser.add_argument("--steps", type=int, default=10_000)
+    parser.add_argument("--out", type=Path, default=Path("runs/simplex_exploration.json"))
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    results: dict[str, Any] = json.loads(args.out.read_text()) if args.out.is_file() else {}
+    for variant in args.variants:
+        for seed in args.seeds:
+            key = f"{variant}/{seed}/{args.steps}"
+            if key not in results:
+                results[key] = train(variant, seed, args.steps)
+                args.out.parent.mkdir(parents=True, exist_ok=True)
+                args.out.write_text(json.dumps(results, indent=1) + "\n")
+            print(key, results[key], flush=True)
+    for variant in args.variants:
+        scores = [results[f"{variant}/{s}/{args.steps}"]["greedy"] for s in args.seeds]
+        print(f"{variant:>14}: greedy per seed {scores}, median {np.median(scores):.1f}")
+
+
+if __name__ == "__main__":
+    main()
