@@ -22,9 +22,9 @@ __all__ += ["claim_run_dir", "claim_run_dirs", "os_error_reason", "unwritable_re
 Mode = Literal["fresh", "resume", "overwrite"]
 MODES: tuple[Mode, ...] = get_args(Mode)
 LOCK_NAME = ".saei.lock"
-CHECKPOINT = "checkpoint.pt"
-RUN_FILES: tuple[str, ...] = ("metrics.csv", "summary.json", "learning_curve.png", "eval_*.json")
-RUN_FILES += (CHECKPOINT, f"{CHECKPOINT}.tmp", f"{CHECKPOINT}.prev", "tensorboard")
+CHECKPOINTS = ("checkpoint.pt", "checkpoint.pt.new")  # committed, and written but not yet renamed
+RUN_FILES: tuple[str, ...] = ("metrics.csv", "summary.json", "learning_curve.png", "tensorboard")
+RUN_FILES += ("eval_*.json", *CHECKPOINTS, *(name + ".tmp" for name in CHECKPOINTS))
 """What a run writes into its directory (``fnmatch`` patterns); ``--overwrite`` removes these."""
 
 
@@ -115,14 +115,14 @@ def _run_files(path: Path, mode: Mode) -> list[Path]:
             f"{path} already holds a run ({_names(found)}); pass --resume to continue it, "
             "--overwrite to start it again, or choose another --out"
         )
-    if mode == "resume" and (path / CHECKPOINT).is_dir():
-        raise RunDirError(f"cannot resume {path}: its {CHECKPOINT} is a directory, not a file")
-    if mode == "resume" and not (path / CHECKPOINT).exists():
+    if mode == "resume" and (path / CHECKPOINTS[0]).is_dir():
+        raise RunDirError(f"cannot resume {path}: its {CHECKPOINTS[0]} is a directory, not a file")
+    if mode == "resume" and not any((path / name).exists() for name in CHECKPOINTS):
         raise RunDirError(
             f"{path} holds a run that stopped before its first checkpoint ({_names(found)}, "
-            f"no {CHECKPOINT}): nothing to resume; pass --overwrite to start it again"
+            f"no {CHECKPOINTS[0]}): nothing to resume; pass --overwrite to start it again"
             if found
-            else f"no run to resume in {path} (no {CHECKPOINT})"
+            else f"no run to resume in {path} (no {CHECKPOINTS[0]})"
         )
     return found if mode == "overwrite" else []
 

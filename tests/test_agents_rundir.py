@@ -23,7 +23,13 @@ from agents.rundir import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
-RUN_NAMES = ["metrics.csv", "summary.json", "checkpoint.pt", "checkpoint.pt.tmp"]
+RUN_NAMES = [
+    "metrics.csv",
+    "summary.json",
+    "checkpoint.pt",
+    "checkpoint.pt.tmp",
+    "checkpoint.pt.new",
+]
 RUN_NAMES += ["learning_curve.png", "eval_greedy.json", "eval_sample.json"]
 OTHER_NAMES = ["notes.txt", "metrics.csv.bak", "eval.txt", "my_eval_greedy.json.orig"]
 HOLD = """
@@ -195,11 +201,13 @@ def test_overwrite_released_before_clear_removes_nothing(tmp_path):
     assert tree(tmp_path) == sorted(RUN_NAMES)
 
 
-def test_resume_takes_a_directory_with_a_checkpoint_and_changes_nothing(tmp_path):
-    fill(tmp_path, ["checkpoint.pt", "metrics.csv", "notes.txt"])
+@pytest.mark.parametrize("checkpoint", ["checkpoint.pt", "checkpoint.pt.new"])
+def test_resume_takes_a_directory_with_a_checkpoint_and_changes_nothing(tmp_path, checkpoint):
+    """``checkpoint.pt.new`` alone: a batch killed while renaming its new checkpoints."""
+    fill(tmp_path, [checkpoint, "metrics.csv", "notes.txt"])
     with claim_run_dir(tmp_path, "resume") as claim:
         assert claim.clear() == []
-    assert tree(tmp_path) == ["checkpoint.pt", "metrics.csv", "notes.txt"]
+    assert tree(tmp_path) == sorted([checkpoint, "metrics.csv", "notes.txt"])
 
 
 def test_resume_without_a_checkpoint_is_refused(tmp_path):
