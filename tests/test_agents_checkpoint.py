@@ -135,11 +135,6 @@ def test_a_crash_before_the_first_checkpoints_are_written_leaves_nothing_to_resu
     assert tried >= 4  # each seed's metrics and new checkpoint were hit
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="agents.rundir refuses to resume a directory whose first checkpoint is still "
-    "checkpoint.pt.new (the other seeds' committed): it needs checkpoint.pt or checkpoint.pt.new",
-)
 def test_a_crash_while_the_first_checkpoints_are_committed_leaves_a_batch_that_resumes(
     tmp_path, monkeypatch
 ):
