@@ -20,12 +20,12 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import importlib
 import importlib.metadata
 import io
 import os
 import pickle
 import platform
+import sys
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -35,7 +35,7 @@ import torch
 from gymnasium.vector import SyncVectorEnv
 
 from agents.base import Agent
-from agents.config import CONFIGS, CommonConfig
+from agents.config import REGISTRY, CommonConfig
 from agents.envs import vectorize
 from agents.progress import LoopState
 from agents.replay import FrameReplayBuffer, NStepWriter, SeedReplay
@@ -62,9 +62,10 @@ class CheckpointError(ValueError):
 def versions() -> dict[str, str]:
     """Versions of the packages a result depends on (those installed).
 
-    A module's own ``__version__`` where it has one (the code that ran, an
-    editable checkout included), else its installed distribution's: MinAtar
-    has no ``__version__``.
+    A module's own ``__version__`` where it is already imported (the code that
+    ran, an editable checkout included), else its installed distribution's
+    (MinAtar has no ``__version__``). Nothing is imported here: importing
+    MinAtar alone takes seconds (it pulls in seaborn and pandas).
 
     Example:
         >>> {"python", "torch", "numpy", "gymnasium"} <= set(versions())
@@ -72,14 +73,11 @@ def versions() -> dict[str, str]:
     """
     out = {"python": platform.python_version(), "torch": torch.__version__, "numpy": np.__version__}
     for module, dist in VERSIONED_DISTRIBUTIONS.items():
+        version = getattr(sys.modules.get(module), "__version__", None)
         try:
-            mod = importlib.import_module(module)
-        except ImportError:
-            continue
-        try:
-            out[module] = str(getattr(mod, "__version__", None) or importlib.metadata.version(dist))
+            out[module] = str(version or importlib.metadata.version(dist))
         except importlib.metadata.PackageNotFoundError:
-            out[module] = "unknown"
+            continue
     return out
 
 
@@ -146,7 +144,7 @@ def load_checkpoint(path: Path, algo: str | None = None) -> dict[str, Any]:
     missing = [key for key in REQUIRED_KEYS if key not in ckpt]
     if missing:
         raise CheckpointError(f"checkpoint {path} is damaged: no {', '.join(missing)}")
-    if ckpt["algo"] not in CONFIGS:
+    if ckpt["algo"] not in REGISTRY:
         raise CheckpointError(f"checkpoint {path} names an unknown algorithm {ckpt['algo']!r}")
     if algo is not None and ckpt["algo"] != algo:
         raise CheckpointError(
@@ -173,7 +171,7 @@ def config_from_checkpoint(ckpt: dict[str, Any], path: Path | str = "checkpoint"
         ...
         agents.checkpoint.CheckpointError: checkpoint checkpoint has unknown settings: colour
     """
-    cls = CONFIGS[ckpt["algo"]]
+    cls = REGISTRY[ckpt["algo"]].config
     saved = ckpt["config"]
     if isinstance(saved, CommonConfig):
         return saved

@@ -291,7 +291,6 @@ REGISTRY: dict[str, AlgorithmSpec] = {
     "psadpg": AlgorithmSpec(PSADPGConfig, "agents.psadpg:PSADPG"),
     "dqn": AlgorithmSpec(DQNConfig, "agents.dqn:DQN"),
 }
-CONFIGS: dict[str, type[CommonConfig]] = {name: spec.config for name, spec in REGISTRY.items()}
 #: A run directory's name, ``ALGO-ENV-seedS`` (``/`` in env ids becomes ``-``).
 RUN_NAME = re.compile(rf"^(?P<algo>{'|'.join(REGISTRY)})-(?P<env>.+)-seed(?P<seed>\d+)$")
 
@@ -401,7 +400,6 @@ def config_fields(algo: str) -> list[dataclasses.Field[Any]]:
 
 
 __all__ = [
-    "CONFIGS",
     "CRITICS",
     "MAX_TORCH_THREADS",
     "SEED_BOUND",

@@ -34,7 +34,7 @@ import torch
 
 from agents.checkpoint import CheckpointError, atomic_write_bytes, load_checkpoint
 from agents.config import RUN_NAME, SEED_BOUND, ConfigError
-from agents.envs import ActionSpaceError, EnvSpecError, make_task_env
+from agents.envs import ActionSpaceError, EnvSpecError, ObservationSpaceError, make_task_env
 from agents.loop import make_agent
 from agents.rundir import os_error_reason
 from saei.evaluation import run_episodes
@@ -201,7 +201,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         result = evaluate(args.dir, args.episodes, args.mode, args.seed, args.max_steps)
-    except (CheckpointError, ConfigError, EnvSpecError, ActionSpaceError) as exc:
+    except (
+        CheckpointError,
+        ConfigError,
+        EnvSpecError,
+        ActionSpaceError,
+        ObservationSpaceError,
+    ) as exc:
         print(f"saei-eval: error: {exc}", file=sys.stderr)
         return 2
     print(

@@ -44,7 +44,7 @@ from agents.checkpoint import (
     versions,
     write_run_file,
 )
-from agents.config import CommonConfig, ConfigError
+from agents.config import CommonConfig, ConfigError, check_seeds
 from agents.envs import is_atari, make_seed_envs, make_task_env, step_info
 from agents.metrics import MetricsLog
 from agents.networks import is_image_space
@@ -284,8 +284,7 @@ class Trainer:
         seeds = [cfg.seed] if seeds is None else [int(s) for s in seeds]
         if len(seeds) != len(self.outs):
             raise ConfigError(f"{len(seeds)} seeds but {len(self.outs)} run directories")
-        if len(set(seeds)) != len(seeds):
-            raise ConfigError(f"seeds must be distinct, got {list(seeds)}")
+        check_seeds(seeds)
         cfg.validate()
         self.cfg, self.seeds, self.atari = cfg, seeds, is_atari(cfg.env_id)
         probe = make_task_env(cfg.env_id)
