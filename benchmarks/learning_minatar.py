@@ -1,25 +1,19 @@
 """MinAtar, five games: PSADPG vs DQN (the paper's Atari claims at CPU scale), resumable.
 
-The learners are the entries of :data:`LEARNERS`: ours (``saei-train``,
-MinAtar's preset of :func:`agents.config.minatar_overrides`) and SB3's
-(``benchmarks/minatar_sb3.py``). A part is one learner on one game: for ours
-one ``saei-train`` with the learner's seeds batched, then ``saei-eval`` of
-each run, greedy and sampled (``--eval-episodes``, cut at
-:data:`EVAL_MAX_STEPS` steps); for SB3 one seed, trained and evaluated by
-``minatar_sb3.py``. Every run goes to ``--frames`` frames (agent steps;
-MinAtar has no frame skip). Re-running a command extends the same runs:
-``saei-train --resume --total-steps FRAMES``, or SB3's checkpoints; a part
-whose runs are trained and evaluated is skipped.
-
-Each invocation first prints its plan: how many parts are left and the hours
-they need at each learner's measured rate (``seconds_per_100k``). ``--jobs
-N`` runs N parts at once (one per core), longest first, their output in
-``OUT/logs/``. Ctrl-C stops every part; ``saei-train`` saves its runs where
-they stopped, an SB3 run keeps its last checkpoint (``--checkpoint-every``).
-Then the runs of the games and learners asked for are reported
-(:mod:`benchmarks.minatar_report`): the table, the two claims, the numbers
-in ``OUT/results-<figure name>.json`` and the curves in ``--figure``
-(default ``OUT/minatar.png``).
+Each learner is one entry of :data:`LEARNERS`. A part is one learner on one
+game: ours, its seeds batched in one ``saei-train`` (MinAtar's preset,
+:func:`agents.config.minatar_overrides`), then ``saei-eval`` of each run,
+greedy and sampled; SB3's, one seed trained and evaluated by
+``benchmarks/minatar_sb3.py``. Every run goes to ``--frames`` frames (agent
+steps; MinAtar has no frame skip): re-running a command extends the same
+runs (``saei-train --resume``, SB3's checkpoints) and skips the parts whose
+runs are trained and evaluated there. The plan line says how many parts are
+left and the hours they need at the learners' measured rates. ``--jobs N``
+runs N parts at once, longest first, their output in ``OUT/logs/``; Ctrl-C
+stops them all, each run saved where it stopped (SB3: its last checkpoint).
+Then :mod:`benchmarks.minatar_report` reports the runs asked for: the table
+and the claims, the numbers in ``OUT/results-<figure name>.json``, the curves
+in ``--figure`` (default ``OUT/minatar.png``).
 
     python benchmarks/learning_minatar.py --frames 500000 --jobs 2   # everything, 2 cores
     python benchmarks/learning_minatar.py --games Breakout --learners psadpg dqn --frames 20000
@@ -41,13 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # `benchmarks` as 
 from agents.config import run_name
 from agents.loop import COMPILE_MODES
 from benchmarks import minatar_report
-from benchmarks.runner import (
-    eval_command,
-    evaluated,
-    run_parts,
-    train_command,
-    trained_steps,
-)
+from benchmarks.runner import eval_command, evaluated, run_parts, train_command, trained_steps
 
 GAMES = ("Breakout", "Asterix", "Freeway", "Seaquest", "SpaceInvaders")
 SB3_GAMES = ("Breakout", "SpaceInvaders")
@@ -59,20 +47,15 @@ SB3_SCRIPT = Path(__file__).resolve().with_name("minatar_sb3.py")
 
 @dataclasses.dataclass(frozen=True)
 class Learner:
-    """One learner of the benchmark, a row per game in its table.
+    """One learner: a row per game of the table.
 
-    Args:
-        label: its name in the table and the figure.
-        kind: ``"ours"``: ``saei-train ALGO``; ``"sb3"``: ``minatar_sb3.py ALGO`` (an SB3 class).
-        algo: that algorithm.
-        flags: more flags of that command (ours: of the run's first invocation).
-        seeds: how many seeds, 0 to ``seeds - 1``.
-        seconds_per_100k: wall seconds per 100000 frames of one part (ours: all its seeds;
-            SB3: one seed), measured here with two parts on the two cores (docs/minatar.md,
-            "Budget"): the plan's estimate, and the order of ``--jobs``.
-        games: the games it plays.
-        judged: the paper's two claims are judged for it (against DQN).
-        probe: run only when named in ``--learners``.
+    ``kind`` ``"ours"`` runs ``saei-train ALGO``, ``"sb3"`` ``minatar_sb3.py
+    ALGO`` (an SB3 class), each with ``flags`` (ours: of a run's first
+    invocation). ``seeds`` are 0 to ``seeds - 1``. ``seconds_per_100k``: wall
+    seconds per 100000 frames of one part (ours: all its seeds; SB3: one seed)
+    with two parts on the two cores here (docs/minatar.md, "Budget"): the
+    plan's estimate and ``--jobs``' order. The paper's claims are judged for the
+    ``judged`` learners; a ``probe`` runs only when named in ``--learners``.
     """
 
     label: str
@@ -183,28 +166,15 @@ def commands(part: Part, args: argparse.Namespace) -> Iterator[list[str]]:
     spec = LEARNERS[part.learner]
     runs = run_dirs(args.out, part.learner, part.game, part.seeds)
     if spec.kind == "sb3":
+        numbers = f"--total-steps {args.frames} --checkpoint-every {args.checkpoint_every} "
+        numbers += f"--eval-episodes {args.eval_episodes} --max-steps {EVAL_MAX_STEPS}"
         argv = [sys.executable, str(SB3_SCRIPT), spec.algo, "--env", env_id(part.game)]
-        argv += ["--seed", str(part.seeds[0]), "--out", str(runs[0])]
-        argv += [
-            "--total-steps",
-            str(args.frames),
-            "--checkpoint-every",
-            str(args.checkpoint_every),
-        ]
-        yield [
-            *argv,
-            "--eval-episodes",
-            str(args.eval_episodes),
-            "--max-steps",
-            str(EVAL_MAX_STEPS),
-        ]
+        yield [*argv, "--seed", str(part.seeds[0]), "--out", str(runs[0]), *numbers.split()]
         return
     flags = ["--checkpoint-every", str(args.checkpoint_every), *spec.flags]
-    train = train_command(
-        spec.algo, env_id(part.game), part.seeds, args.out / part.learner, args.frames,
-        flags, options=["--compile", args.compile],
-    )  # fmt: skip
-    if train:
+    options = ["--compile", args.compile]
+    if train := train_command(spec.algo, env_id(part.game), part.seeds, args.out / part.learner,
+                              args.frames, flags, options):  # fmt: skip
         yield train
     for run in runs:
         for mode in ("greedy", "sample"):
@@ -237,6 +207,22 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return args
 
 
+def report(args: argparse.Namespace, timings: dict[str, float]) -> str:
+    """The report of the runs that the parts asked for have made (:mod:`minatar_report`)."""
+    runs: dict[str, dict[str, list[Path]]] = {game: {} for game in args.games}
+    for part in plan(args):
+        dirs = run_dirs(args.out, part.learner, part.game, part.seeds)
+        if present := [d for d in dirs if minatar_report.reached(d)]:
+            runs[part.game].setdefault(part.learner, []).extend(present)
+    labels = {name: spec.label for name, spec in LEARNERS.items()}
+    judged = [name for name, spec in LEARNERS.items() if spec.judged]
+    args.out.mkdir(parents=True, exist_ok=True)
+    results = args.out / f"results-{args.figure.stem}.json"
+    return minatar_report.write(
+        runs, labels, judged, args.full_budget, args.figure, results, timings
+    )
+
+
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
     parts = plan(args)
@@ -248,31 +234,9 @@ def main(argv: list[str] | None = None) -> None:
     failed: list[str] = []
     if not args.report_only and todo:
         logs = args.out / "logs" if args.jobs > 1 else None
-        work = {part.name(): commands(part, args) for part in todo}
-        timings, failed = run_parts(work, args.jobs, logs)
+        timings, failed = run_parts({p.name(): commands(p, args) for p in todo}, args.jobs, logs)
     if not args.no_report:
-        runs = {
-            game: {
-                learner: [
-                    d
-                    for d in run_dirs(args.out, learner, game, seeds_of(learner, args))
-                    if minatar_report.reached(d)
-                ]  # fmt: skip
-                for learner in args.learners
-                if game in LEARNERS[learner].games
-            }
-            for game in args.games
-        }
-        runs = {g: {lrn: dirs for lrn, dirs in by.items() if dirs} for g, by in runs.items()}
-        labels = {name: spec.label for name, spec in LEARNERS.items()}
-        judged = [name for name, spec in LEARNERS.items() if spec.judged]
-        args.out.mkdir(parents=True, exist_ok=True)
-        results = args.out / f"results-{args.figure.stem}.json"
-        print(
-            minatar_report.write(
-                runs, labels, judged, args.full_budget, args.figure, results, timings
-            )
-        )
+        print(report(args, timings))
     if failed:
         sys.exit(f"failed parts: {', '.join(failed)} (their output: {args.out / 'logs'})")
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -215,7 +216,9 @@ def write(
         grid, game_rows = summarise(present)
         for learner, row in game_rows.items():
             curves = row.pop("curves")
-            mean, std = np.nanmean(curves, 0), np.nanstd(curves, 0)
+            with warnings.catch_warnings():  # points before the first episode of every seed
+                warnings.simplefilter("ignore", RuntimeWarning)
+                mean, std = np.nanmean(curves, 0), np.nanstd(curves, 0)
             ax.plot(grid, mean, label=f"{labels[learner]} ({len(curves)})")
             ax.fill_between(grid, mean - std, mean + std, alpha=0.2)
             rows[(game, learner)] = row

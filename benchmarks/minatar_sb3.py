@@ -1,23 +1,19 @@
 """One SB3 seed of the MinAtar benchmark, trained to ``--total-steps`` through SB3's checkpoints.
 
-SB3 DQN trains on the raw env with our DQN's MinAtar settings (MinAtar's
-torso as an SB3 features extractor, centered RMSProp, replay, batch, target
-copies, Huber loss, no gradient clipping, MinAtar's epsilon schedule by
-frames); any other SB3 class (TD3, SAC, ...) through
-``saei.SurrogateProbabilityEnv`` with ``OneHotReplayBuffer``, the same torso,
-optimiser, replay, batch, learning start and gamma, and SB3's defaults for
-the rest. ``--policy MODULE:CLASS`` and ``--kwargs JSON`` (constructor
-arguments over those) make variants; a resumed run keeps its own.
+``DQN`` trains on the raw env with our DQN's MinAtar settings (:func:`settings`:
+MinAtar's torso, centered RMSProp, replay, batch, target copies, no gradient
+clipping, MinAtar's epsilon by frames); TD3, SAC, ... through
+``saei.SurrogateProbabilityEnv`` with ``OneHotReplayBuffer`` and the same
+torso, optimiser, replay, batch, learning start and gamma, SB3's defaults
+otherwise. ``--policy MODULE:CLASS`` and ``--kwargs JSON`` make variants.
 
-``CheckpointCallback(save_replay_buffer=True)`` saves the model and its
-replay every ``--checkpoint-every`` steps and at the end, the older pair
-removed then. The next invocation loads the newest pair (``load`` and
-``load_replay_buffer``) and learns on: a run stopped early loses the steps
-after its last checkpoint. ``metrics.csv`` gets a row per episode (its rows
-past the checkpoint are dropped on resume), then ``summary.json``, then
-``eval_greedy.json`` and ``eval_sample.json`` as ``saei-eval`` writes them:
-greedy and sampled episodes on the raw env (DQN samples epsilon-greedy at
-MinAtar's final 0.1), seeded from seed + 10000.
+``CheckpointCallback(save_replay_buffer=True)`` keeps the newest model and
+replay (every ``--checkpoint-every`` steps and at the end); the next
+invocation loads them (``load``, ``load_replay_buffer``) and learns on, a run
+stopped early losing the steps after its last checkpoint. ``metrics.csv`` gets
+a row per episode, ``summary.json`` the steps, ``eval_greedy.json`` and
+``eval_sample.json`` the returns on the raw env as ``saei-eval`` writes them
+(DQN samples epsilon-greedy at MinAtar's final 0.1), from seed + 10000.
 
     python benchmarks/minatar_sb3.py TD3 --env MinAtar/Breakout-v1 --seed 0 \
         --out runs/minatar/sb3-td3/sb3-td3-MinAtar-Breakout-v1-seed0 --total-steps 100000
@@ -105,21 +101,19 @@ def saved_steps(run: Path) -> list[int]:
     return sorted(steps, reverse=True)
 
 
-class PrunedCheckpoints(CheckpointCallback):
-    """SB3's checkpoints, each older pair removed once a newer one is saved (a replay pickle
-    holds up to 100000 frames)."""
-
-    def _on_step(self) -> bool:
-        super()._on_step()
-        if self.n_calls % self.save_freq == 0:
-            prune(Path(self.save_path))
-        return True
-
-
 def prune(run: Path) -> None:
+    """Remove all but the newest checkpoint (a replay pickle holds up to 100000 frames)."""
     for step in saved_steps(run)[1:]:
         for path in _files(run, step):
             path.unlink()
+
+
+class PrunedCheckpoints(CheckpointCallback):
+    def _on_step(self) -> bool:
+        if self.n_calls % self.save_freq == 0:
+            super()._on_step()
+            prune(Path(self.save_path))
+        return True
 
 
 def resume(cls: Any, run: Path, env: gym.Env[Any, Any]) -> Any:

@@ -102,6 +102,16 @@ def sb3_dqn(steps: int, seed: int) -> float:
     return steps / (time.perf_counter() - t)
 
 
+def interleaved(learners: dict[str, Measure], repeats: int) -> dict[str, list[float]]:
+    """``repeats`` rounds of every measurement, one after another; the rates of each."""
+    rates: dict[str, list[float]] = {name: [] for name in learners}
+    for r in range(repeats):
+        for name, run in learners.items():
+            rates[name].append(run(r))
+        print(f"round {r}: " + ", ".join(f"{n} {v[-1]:.0f}" for n, v in rates.items()), flush=True)
+    return rates
+
+
 def report(title: str, rates: dict[str, list[float]], base: str) -> None:
     med = {k: statistics.median(v) for k, v in rates.items()}
     print(f"\n{title}; load average {os.getloadavg()[0]:.2f}")
@@ -126,11 +136,7 @@ def acrobot(args: argparse.Namespace) -> None:
             learners[f"ours {name}, {len(k)} seeds, --compile {mode}"] = batched(
                 algo, args.steps, k, mode
             )
-    rates: dict[str, list[float]] = {name: [] for name in learners}
-    for r in range(args.repeats):
-        for name, run in learners.items():
-            rates[name].append(run(r))
-        print(f"round {r}: " + ", ".join(f"{n} {v[-1]:.0f}" for n, v in rates.items()), flush=True)
+    rates = interleaved(learners, args.repeats)
     report(f"Acrobot-v1, {args.steps} steps per seed, {args.repeats} rounds", rates, "SB3 DQN")
     if args.max_seeds > len(k):
         big = list(range(args.max_seeds))
@@ -155,18 +161,14 @@ def amidar(args: argparse.Namespace) -> None:
     acting = {**atari, "learning_starts": 10**9, "buffer_size": 10_000}
     learning = {**atari, "learning_starts": 500, "buffer_size": 10_000}
     n = args.steps
-    learners: dict[str, Callable[[], float]] = {
-        "Amidar env alone (random actions)": lambda: env_alone(n),
-        "ours DQN, acting only": lambda: ours("dqn", n, [0], **acting),
-        "ours PSADPG, acting only": lambda: ours("psadpg", n, [0], **acting),
-        "ours DQN, training": lambda: ours("dqn", n, [0], **learning),
-        "ours PSADPG, training": lambda: ours("psadpg", n, [0], **learning),
+    learners: dict[str, Measure] = {
+        "Amidar env alone (random actions)": lambda _: env_alone(n),
+        "ours DQN, acting only": lambda _: ours("dqn", n, [0], **acting),
+        "ours PSADPG, acting only": lambda _: ours("psadpg", n, [0], **acting),
+        "ours DQN, training": lambda _: ours("dqn", n, [0], **learning),
+        "ours PSADPG, training": lambda _: ours("psadpg", n, [0], **learning),
     }
-    rates: dict[str, list[float]] = {name: [] for name in learners}
-    for r in range(args.repeats):
-        for name, run in learners.items():
-            rates[name].append(run())
-        print(f"round {r}: " + ", ".join(f"{n} {v[-1]:.0f}" for n, v in rates.items()), flush=True)
+    rates = interleaved(learners, args.repeats)
     report(f"ALE/Amidar-v5, {n} agent steps per run", rates, "Amidar env alone (random actions)")
     med = {k: statistics.median(v) for k, v in rates.items()}
     ratio = med["ours PSADPG, training"] / med["ours DQN, training"]
@@ -189,11 +191,7 @@ def minatar(args: argparse.Namespace) -> None:
         for algo, name in (("dqn", "DQN"), ("psadpg", "PSADPG"))
         for mode in ("none", "optimizer")
     }
-    rates: dict[str, list[float]] = {name: [] for name in learners}
-    for r in range(args.repeats):
-        for name, run in learners.items():
-            rates[name].append(run(r))
-        print(f"round {r}: " + ", ".join(f"{n} {v[-1]:.0f}" for n, v in rates.items()), flush=True)
+    rates = interleaved(learners, args.repeats)
     for name in ("DQN", "PSADPG"):
         base = f"ours {name}, {len(k)} seeds, --compile none"
         mine = {n: v for n, v in rates.items() if f" {name}, " in n}
