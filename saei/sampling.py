@@ -155,29 +155,46 @@ def allowed_actions(
         ...
         ValueError: action mask allows no action in component 1 (it must allow at least one ...
     """
+    if values.ndim == 1 and values.dtype.kind in "biuf":
+        # One mask, the single-env case: a handful of entries, checked in Python
+        # several times faster than by NumPy calls; on a refusal the NumPy path
+        # below says why.
+        entries = values.tolist()
+        if set(entries) <= {0, 1}:
+            for lo, hi in zip(offsets[:-1], offsets[1:], strict=True):
+                if 1 not in entries[lo:hi]:
+                    break
+            else:
+                return np.asarray(values != 0, dtype=np.bool_)
     if values.dtype == np.bool_:
         allowed: NDArray[np.bool_] = values
     else:
         valid = (values == 0) | (values == 1)  # False for NaN, None, strings
-        if not np.all(valid):
+        if not valid.all():
             of_row, shown = _offending_row(values, valid, mask)
             raise ValueError(
                 f"{name}{of_row} must hold 0 or 1 (1: allowed) in every entry, received {shown!r}"
             )
         allowed = np.asarray(values != 0, dtype=np.bool_)
-    choices = np.logical_or.reduceat(allowed, offsets[:-1], axis=-1)
-    if not choices.all():
-        of_row, shown = _offending_row(values, choices, mask)
-        component = int(np.argwhere(~choices)[0][-1])
-        raise ValueError(
-            f"{name}{of_row} allows no action in component {component} (it must allow at "
-            f"least one per component), received {shown!r}"
-        )
+    # Each component's entries reduced along a contiguous leading axis: several
+    # times faster than ``any(axis=-1)`` over a short last axis.
+    columns = np.ascontiguousarray(allowed.T)  # a mask is one row or a batch of rows
+    for component, (lo, hi) in enumerate(zip(offsets[:-1], offsets[1:], strict=True)):
+        some = np.logical_or.reduce(columns[lo:hi], axis=0)
+        if not some.all():
+            of_row, shown = _offending_row(values, some, mask)
+            raise ValueError(
+                f"{name}{of_row} allows no action in component {component} (it must allow at "
+                f"least one per component), received {shown!r}"
+            )
     return allowed
 
 
 def _offending_row(values: NDArray[Any], ok: NDArray[np.bool_], mask: Any) -> tuple[str, Any]:
-    """For a batch of masks, ``" of row i"`` and the values of the first row not ``ok``."""
+    """For a batch of masks, ``" of row i"`` and the values of the first row not ``ok``.
+
+    ``ok`` has one entry per mask entry, or (reduced over the entries) per row.
+    """
     if values.ndim < 2:
         return "", mask
     row = int(np.argwhere(~ok)[0][0])

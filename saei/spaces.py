@@ -9,6 +9,7 @@ task actions exactly as the task's space defines them.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, Final
 
 import numpy as np
@@ -68,7 +69,7 @@ class ActionLayout:
         """Length of the surrogate action: the sum of the block sizes."""
         return sum(self.sizes)
 
-    @property
+    @cached_property
     def offsets(self) -> tuple[int, ...]:
         """Where each block starts in the surrogate action, and where the last ends."""
         return tuple(int(o) for o in np.concatenate([[0], np.cumsum(self.sizes)]))

@@ -49,7 +49,7 @@ class _SurrogateVectorEnv(VectorActionWrapper):
         mode = env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
         self._next_step_autoreset = mode == AutoresetMode.NEXT_STEP
         self._ended = np.zeros(self.num_envs, dtype=np.bool_)
-        self._masks: NDArray[np.bool_] | None = None
+        self._masks: NDArray[Any] | None = None
 
     def reset(
         self,
@@ -91,10 +91,11 @@ class _SurrogateVectorEnv(VectorActionWrapper):
 
         Raises:
             ValueError: ``actions`` is not a finite array of shape
-                ``(num_envs, n)``; no sub-env is stepped. Also, after the step,
-                when a sub-env reports an action mask the single-env wrapper
-                refuses (an entry not 0 or 1, a component with nothing
-                allowed); the message names its row.
+                ``(num_envs, n)``, or a sub-env reported an action mask that the
+                single-env wrapper refuses (an entry not 0 or 1, a component
+                with nothing allowed; the message names its row); no sub-env
+                is stepped. (A composite space's masks are read, and refused,
+                as they arrive: in the step or reset that reports them.)
         """
         task_actions, probs = self.sampler.draw_batch(actions, self._masks, self.num_envs)
         obs, rewards, terminations, truncations, infos = self.env.step(task_actions)
@@ -110,18 +111,18 @@ class _SurrogateVectorEnv(VectorActionWrapper):
         return self.sampler.draw_batch(actions, self._masks, self.num_envs)[0]
 
     def _kept_masks(
-        self, fresh: NDArray[np.bool_] | None, reset: NDArray[np.bool_]
-    ) -> NDArray[np.bool_] | None:
+        self, fresh: NDArray[Any] | None, reset: NDArray[np.bool_]
+    ) -> NDArray[Any] | None:
         """The masks after a partial reset: ``fresh`` where ``reset``, the old ones elsewhere."""
         if self._masks is None:
             return fresh
-        result: NDArray[np.bool_] = np.where(
+        result: NDArray[Any] = np.where(
             reset[:, None], True if fresh is None else fresh, self._masks
         )
         return result
 
-    def _read_masks(self, infos: dict[str, Any]) -> NDArray[np.bool_] | None:
-        """The allowed actions per sub-env for the next step, or ``ValueError`` for a bad mask.
+    def _read_masks(self, infos: dict[str, Any]) -> NDArray[Any] | None:
+        """The action masks of the sub-envs for the next step, one row each.
 
         Sub-envs that report no mask allow every action, and so do those whose
         next action is ignored (under ``NEXT_STEP``, an episode that just
@@ -135,8 +136,9 @@ class _SurrogateVectorEnv(VectorActionWrapper):
         if isinstance(self.sampler, CompositeSampler):
             return self.sampler.vector_masks(infos["action_mask"], reported)
         masks = np.asarray(infos["action_mask"]).reshape(self.num_envs, -1)
-        used = np.where(reported[:, None], masks, 1)
-        return self.sampler.as_flat_mask(used, (self.num_envs, self.sampler.layout.size))
+        # As reported: the sampler validates them once, when it draws with them.
+        used: NDArray[Any] = np.where(reported[:, None], masks, True)
+        return used
 
 
 class SurrogateProbabilityVectorEnv(_SurrogateVectorEnv):
