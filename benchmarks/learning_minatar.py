@@ -80,7 +80,7 @@ LEARNERS = {
     # Does an entropy-regularised learner escape the bounds TD3's actor saturates at?
     "sb3-sac": Learner(
         "SB3 SAC + OneHotReplayBuffer", "sb3", "SAC", (), 3, 1100, SB3_GAMES, probe=True
-    ),  # fmt: skip
+    ),
 }
 
 
@@ -107,10 +107,6 @@ def run_dirs(out: Path, learner: str, game: str, seeds: Sequence[int]) -> list[P
     return [out / learner / run_name(name, env_id(game), s) for s in seeds]
 
 
-def seeds_of(learner: str, args: argparse.Namespace) -> list[int]:
-    return list(args.seeds or range(LEARNERS[learner].seeds))
-
-
 def plan(args: argparse.Namespace) -> list[Part]:
     """The parts the games, learners and seeds asked for make."""
     parts = []
@@ -118,7 +114,7 @@ def plan(args: argparse.Namespace) -> list[Part]:
         for learner in args.learners:
             if game not in LEARNERS[learner].games:
                 continue
-            seeds = seeds_of(learner, args)
+            seeds = args.seeds or range(LEARNERS[learner].seeds)
             if LEARNERS[learner].kind == "sb3":  # one seed per process
                 parts += [Part(learner, game, (s,)) for s in seeds]
             else:
@@ -169,7 +165,8 @@ def commands(part: Part, args: argparse.Namespace) -> Iterator[list[str]]:
         numbers = f"--total-steps {args.frames} --checkpoint-every {args.checkpoint_every} "
         numbers += f"--eval-episodes {args.eval_episodes} --max-steps {EVAL_MAX_STEPS}"
         argv = [sys.executable, str(SB3_SCRIPT), spec.algo, "--env", env_id(part.game)]
-        yield [*argv, "--seed", str(part.seeds[0]), "--out", str(runs[0]), *numbers.split()]
+        argv += ["--seed", str(part.seeds[0]), "--out", str(runs[0]), *numbers.split()]
+        yield [*argv, *spec.flags]
         return
     flags = ["--checkpoint-every", str(args.checkpoint_every), *spec.flags]
     options = ["--compile", args.compile]

@@ -17,12 +17,7 @@ DQN: RL Baselines3 Zoo's ``hyperparams/dqn.yml`` entries for CartPole-v1 and
 Acrobot-v1 (lr 2.5e-4, batch 512, buffer 100k, target update 5000, train_freq
 16, 4 gradient steps, exploration fraction 0.06 to eps 0.11), default network.
 
-Measured here, seed 0 only (greedy return on the raw env, 10 episodes):
-CartPole-v1, 50k steps: TD3 500.0, SAC 500.0, DDPG 223.3, each "+onehot"
-9.5, DQN 220.6. Acrobot-v1, 20k steps, --n-steps 5: TD3 -138.1, SAC -100.1,
-DDPG -85.9, TD3+onehot -500.0, SAC+onehot -500.0, DDPG+onehot -199.6, DQN
-(1-step, zoo settings) -500.0. Continuous learners ran at 0.14-0.26x DQN's
-env steps/s (they do 4x more gradient steps per env step).
+Results (seed 0): docs/third_party.md.
 
     python benchmarks/third_party.py                        # 3 seeds x 50k steps: hours on 2 cores
     python benchmarks/third_party.py --steps 5000 --seeds 0 --envs CartPole-v1

@@ -95,6 +95,32 @@ def test_a_part_resumes_its_runs_and_is_done_once_trained_and_evaluated_there(tm
     assert again[3:6] == [str(runs[1]), "--mode", "greedy"]
 
 
+def test_a_learner_variant_is_one_table_entry(tmp_path, monkeypatch):
+    expected = bench.Learner("PSADPG expected", "ours", "psadpg", ("--critic", "expected"), 2, 900)
+    simplex = bench.Learner(
+        "SB3 TD3 simplex", "sb3", "TD3", ("--policy", "m:C"), 1, 900, ("Breakout",)
+    )
+    monkeypatch.setitem(bench.LEARNERS, "psadpg-expected", expected)
+    monkeypatch.setitem(bench.LEARNERS, "sb3-td3-simplex", simplex)
+    args = _args(
+        tmp_path, "--learners", "psadpg-expected", "sb3-td3-simplex", "--games", "Breakout"
+    )
+    ours, sb3 = bench.plan(args)
+    assert (ours.name(), sb3.name()) == (
+        "psadpg-expected Breakout 2 seeds",
+        "sb3-td3-simplex Breakout seed 0",
+    )
+    train = next(bench.commands(ours, args))
+    assert train[3:4] == ["psadpg"] and train[train.index("--critic") + 1] == "expected"
+    assert train[train.index("--out") + 1] == str(tmp_path / "psadpg-expected")
+    (script,) = bench.commands(sb3, args)
+    assert script[2:3] == ["TD3"] and script[-2:] == ["--policy", "m:C"]
+    assert script[script.index("--out") + 1] == str(
+        tmp_path / "sb3-td3-simplex" / "sb3-td3-simplex-MinAtar-Breakout-v1-seed0"
+    )
+    assert len(bench.plan(_args(tmp_path, "--learners", "psadpg-expected"))) == 5  # all games
+
+
 def test_jobs_below_one_is_refused(tmp_path, capsys):
     with pytest.raises(SystemExit) as stop:
         _args(tmp_path, "--jobs", "0")
