@@ -51,6 +51,8 @@ class Agent:
     algo: ClassVar[str] = ""
     #: Whether the agent acts through a saei surrogate env (its info holds the task action).
     surrogate: ClassVar[bool] = False
+    #: Names of :meth:`act_stats`: their per-episode means are extra columns of metrics.csv.
+    episode_stats: ClassVar[tuple[str, ...]] = ()
 
     def __init__(
         self,
@@ -126,6 +128,10 @@ class Agent:
     def act(self, obs: np.ndarray, eps: float) -> np.ndarray:
         """One action per seed for observations ``(K, ...)``, with exploration ``eps``."""
         raise NotImplementedError
+
+    def act_stats(self) -> dict[str, np.ndarray]:
+        """Diagnostics of the last :meth:`act`, one value per seed (:attr:`episode_stats`)."""
+        return {}
 
     def stored_action(self, task_actions: np.ndarray, probs: np.ndarray | None) -> np.ndarray:
         """What the replay stores, per seed, given the task actions the envs received.

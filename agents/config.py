@@ -219,15 +219,60 @@ class PSADPGConfig(CommonConfig):
             step whatever the size of dQ/dp, so where the optimum is a stochastic
             policy (the short corridor) a smaller actor rate is needed for p to
             settle instead of swinging between the vertices.
+        twin_critics: two critic heads on the critic's encoder (each its own
+            hidden layer and output), both trained on the same target; the
+            target takes their minimum (TD3's clipped double Q, as DA-AC) and
+            the actor ascends the first head, as TD3's does.
+        ent_coef: the entropy bonus alpha of the actor's objective,
+            ``Q(s, mu(s)) + alpha * H(mu(s))`` (H in nats): ``"0"`` (the
+            paper: none), a number >= 0, or ``"auto"``: alpha learned per seed
+            in log space from 1 (SAC's rule, Adam at ``lr``) so that H(mu(s))
+            tracks ``target_entropy_ratio * log(n)``. With alpha > 0 the
+            target gets the soft value too, ``y = r + gamma (1 - terminated)
+            (Q'(s', mu'(s')) + alpha * H(mu'(s')))``: the critic then values
+            the entropy the actor is paid for, as in SAC, instead of a policy
+            that is greedier than the one acting.
+        target_entropy_ratio: the target entropy of ``ent_coef="auto"`` as a
+            fraction of the uniform policy's, in (0, 1] (CleanRL's discrete
+            SAC uses 0.89).
 
     Example:
-        >>> PSADPGConfig().critic, PSADPGConfig().store
-        ('concat', 'onehot')
+        >>> PSADPGConfig().critic, PSADPGConfig().store, PSADPGConfig().ent_coef
+        ('concat', 'onehot', '0')
     """
 
     critic: CriticKind = "concat"
     store: Store = "onehot"
     actor_lr: float = 0.0
+    twin_critics: bool = False
+    ent_coef: str = "0"
+    target_entropy_ratio: float = 0.89
+
+    def alpha(self) -> float | None:
+        """The fixed entropy coefficient, or ``None`` for ``ent_coef="auto"``.
+
+        Raises:
+            ConfigError: ``ent_coef`` is neither ``"auto"`` nor a number >= 0.
+
+        Example:
+            >>> PSADPGConfig(ent_coef="0.05").alpha(), PSADPGConfig(ent_coef="auto").alpha()
+            (0.05, None)
+            >>> PSADPGConfig(ent_coef="-1").alpha()
+            Traceback (most recent call last):
+            ...
+            agents.config.ConfigError: ent_coef must be 0, 'auto' or a finite number >= 0, got '-1'
+        """
+        if self.ent_coef == "auto":
+            return None
+        try:
+            alpha = float(self.ent_coef)
+        except ValueError:
+            alpha = math.nan
+        if not (math.isfinite(alpha) and alpha >= 0):
+            raise ConfigError(
+                f"ent_coef must be 0, 'auto' or a finite number >= 0, got {self.ent_coef!r}"
+            )
+        return alpha
 
     def validate(self) -> None:
         """Check the common settings and the PSADPG ones.
@@ -245,6 +290,11 @@ class PSADPGConfig(CommonConfig):
             raise ConfigError(f"store must be one of {STORES}, got {self.store!r}")
         if self.actor_lr < 0:
             raise ConfigError(f"actor_lr must be >= 0 (0: same as lr), got {self.actor_lr}")
+        self.alpha()
+        if not 0.0 < self.target_entropy_ratio <= 1.0:
+            raise ConfigError(
+                f"target_entropy_ratio must be in (0, 1], got {self.target_entropy_ratio}"
+            )
 
 
 @dataclass

@@ -311,7 +311,12 @@ class Trainer:
             sizes = [ck["loop"]["metrics_bytes"] for ck in self.ckpts]
         tb = self.tensorboard
         logs = [
-            MetricsLog(out / "metrics.csv", size, None if tb is None else tb / out.name)
+            MetricsLog(
+                out / "metrics.csv",
+                size,
+                None if tb is None else tb / out.name,
+                self.agent.episode_stats,
+            )
             for out, size in zip(self.outs, sizes, strict=True)
         ]
         return state, obs, logs
@@ -353,6 +358,7 @@ class Trainer:
             while state.step < cfg.total_steps:
                 eps = eps_schedule(state.step)
                 actions = agent.act(obs, eps)
+                state.add_stats(agent.act_stats())
                 next_obs, rewards, terminated, truncated, infos = self.envs.step(actions)
                 done = terminated | truncated
                 if agent.surrogate:

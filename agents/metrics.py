@@ -21,6 +21,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -55,6 +56,8 @@ class MetricsLog:
         resume_bytes: ``None`` starts the file (header row); otherwise the file
             is truncated to this length and appended to.
         tensorboard_dir: where to write TensorBoard events (``None``: nowhere).
+        extra_fields: columns after :data:`METRICS_FIELDS`, the agent's
+            per-episode diagnostics (PSADPG: ``policy_entropy``, ``near_greedy_frac``).
 
     Example:
         >>> import tempfile
@@ -67,11 +70,16 @@ class MetricsLog:
     """
 
     def __init__(
-        self, path: Path, resume_bytes: int | None = None, tensorboard_dir: Path | None = None
+        self,
+        path: Path,
+        resume_bytes: int | None = None,
+        tensorboard_dir: Path | None = None,
+        extra_fields: tuple[str, ...] = (),
     ) -> None:
         self.path = path
+        self.extra_fields = extra_fields
         if resume_bytes is None:
-            self._append(METRICS_FIELDS, mode="w")
+            self._append(METRICS_FIELDS + extra_fields, mode="w")
         else:
             os.truncate(path, resume_bytes)
         self._tb: Any = None
@@ -94,16 +102,24 @@ class MetricsLog:
         epsilon: float,
         loss: float | None,
         actor_loss: float | None,
+        extras: Sequence[float | None] = (),
     ) -> None:
-        """Append the row of an episode that ended at ``step`` (a reader sees it at once)."""
+        """Append the row of an episode that ended at ``step`` (a reader sees it at once).
+
+        ``extras`` are the values of :attr:`extra_fields`, in order.
+        """
         self._append(
             (step, episode, repr(ret), length, repr(mean100), repr(epsilon))
             + (_fmt(loss), _fmt(actor_loss))
+            + tuple(_fmt(x) for x in extras)
         )
         if self._tb is not None:
             self._tb.add_scalar("charts/episodic_return", ret, step)
             self._tb.add_scalar("charts/episodic_length", length, step)
             self._tb.add_scalar("charts/epsilon", epsilon, step)
+            for name, x in zip(self.extra_fields, extras, strict=True):
+                if x is not None:
+                    self._tb.add_scalar(f"charts/{name}", x, step)
 
     def scalars(self, step: int, values: dict[str, float]) -> None:
         """TensorBoard-only scalars (losses by their :data:`TENSORBOARD_TAGS` names)."""

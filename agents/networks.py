@@ -268,6 +268,41 @@ class ConcatCritic(nn.Module):
 Critic = ExpectedCritic | ConcatCritic
 
 
+class TwinCritic(nn.Module):
+    """Two critics of one kind on one shared encoder: ``Q_1(s, p), Q_2(s, p)``, shape ``(2, K, B)``.
+
+    Each head has its own layers after the encoder (initialised apart), so the
+    two estimates differ as TD3's twin critics do, at the cost of one encoder.
+
+    Example:
+        >>> from agents.ensemble import torch_generator
+        >>> space = gym.spaces.Box(-1, 1, (6,), np.float32)
+        >>> twin = TwinCritic("expected", [torch_generator(0, 1)], space, 64, 3)
+        >>> twin(twin.encoder(torch.zeros(1, 2, 6)), torch.full((1, 2, 3), 1 / 3)).shape
+        torch.Size([2, 1, 2])
+    """
+
+    def __init__(
+        self,
+        kind: str,
+        gens: Sequence[torch.Generator],
+        obs_space: gym.Space[Any],
+        hidden: int,
+        n_actions: int,
+    ) -> None:
+        super().__init__()
+        first = make_critic(kind, gens, obs_space, hidden, n_actions)
+        second = make_critic(kind, gens, obs_space, hidden, n_actions)
+        self.heads = nn.ModuleList([first, second])
+        self.encoder: Encoder = first.encoder
+        second.encoder = self.encoder  # shared (the unused one's draws only offset the init)
+        if isinstance(second, ExpectedCritic):
+            second.q.encoder = self.encoder
+
+    def forward(self, features: torch.Tensor, probs: torch.Tensor) -> torch.Tensor:
+        return torch.stack([head(features, probs) for head in self.heads])
+
+
 def make_critic(
     kind: str,
     gens: Sequence[torch.Generator],
@@ -275,7 +310,7 @@ def make_critic(
     hidden: int,
     n_actions: int,
 ) -> Critic:
-    """Build the critic named ``kind``, one of :data:`agents.config.CRITICS`.
+    """Build the critic named ``kind`` (:data:`agents.config.CRITICS`).
 
     Example:
         >>> from agents.ensemble import torch_generator
@@ -319,6 +354,7 @@ __all__ = [
     "Encoder",
     "ExpectedCritic",
     "QNetwork",
+    "TwinCritic",
     "conv_layers",
     "is_image_space",
     "make_critic",

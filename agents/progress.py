@@ -20,12 +20,14 @@ from agents.metrics import MetricsLog
 
 @dataclasses.dataclass
 class SeedProgress:
-    """One seed's episode and loss counters (saved in its checkpoint)."""
+    """One seed's episode, loss and per-step diagnostic counters (saved in its checkpoint)."""
 
     episode: int = 0
     recent: list[float] = dataclasses.field(default_factory=list)
     loss_sums: dict[str, float] = dataclasses.field(default_factory=dict)
     loss_n: int = 0
+    stat_sums: dict[str, float] = dataclasses.field(default_factory=dict)
+    stat_n: int = 0
 
     def add_episode(self, ret: float) -> float:
         """Count an episode; returns the mean of the last 100 returns."""
@@ -44,6 +46,28 @@ class SeedProgress:
         means = {k: (v / self.loss_n if self.loss_n else None) for k, v in self.loss_sums.items()}
         self.loss_sums = {k: 0.0 for k in self.loss_sums}
         self.loss_n = 0
+        return means
+
+    def add_stats(self, stats: dict[str, float]) -> None:
+        """Count one step's diagnostics (the agent's :meth:`~agents.base.Agent.act_stats`)."""
+        for name, value in stats.items():
+            self.stat_sums[name] = self.stat_sums.get(name, 0.0) + value
+        self.stat_n += 1
+
+    def take_stats(self, names: tuple[str, ...]) -> list[float | None]:
+        """Mean of each diagnostic over the steps since the last call, in the order of ``names``.
+
+        Example:
+            >>> p = SeedProgress()
+            >>> p.add_stats({"h": 1.0}); p.add_stats({"h": 0.5})
+            >>> p.take_stats(("h",)), p.take_stats(("h",))
+            ([0.75], [None])
+        """
+        n = self.stat_n
+        means = [
+            self.stat_sums[name] / n if n and name in self.stat_sums else None for name in names
+        ]
+        self.stat_sums, self.stat_n = {}, 0
         return means
 
 
@@ -133,6 +157,11 @@ class LoopState:
         for k, p in enumerate(self.progress):
             p.add_losses({name: values[k] for name, values in losses.items()})
 
+    def add_stats(self, stats: dict[str, Any]) -> None:
+        """Count one step's diagnostics: each name's value for every seed."""
+        for k, p in enumerate(self.progress):
+            p.add_stats({name: float(values[k]) for name, values in stats.items()})
+
     def log_episodes(self, final_info: dict[str, Any], eps: float, logs: list[MetricsLog]) -> None:
         """Count the episodes that ended at this step, a metrics row each."""
         stats = final_info["episode"]
@@ -142,7 +171,10 @@ class LoopState:
             mean100 = p.add_episode(ret)
             means = p.take_losses()
             loss, actor_loss = means.get("loss"), means.get("actor_loss")
-            logs[k].episode(self.step, p.episode, ret, length, mean100, eps, loss, actor_loss)
+            extras = p.take_stats(logs[k].extra_fields)
+            logs[k].episode(
+                self.step, p.episode, ret, length, mean100, eps, loss, actor_loss, extras
+            )
             logs[k].scalars(self.step, {n: v for n, v in means.items() if v is not None})
 
     def mean_return(self) -> float:

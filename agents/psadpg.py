@@ -33,6 +33,15 @@ Corrections to the paper, also noted in ``docs/results.md``:
 
 On frames the actor reads the critic's conv encoder with gradients stopped
 (DrQ, SAC-AE) instead of a conv torso of its own.
+
+Options beyond the paper (``agents.config.PSADPGConfig``), each off by default:
+``critic="expected"`` (the critic exact for the interface, Q(s, p) = p . q(s),
+so the target is ``r + gamma**k (1 - terminated) mu'(s') . q'(s')``),
+``twin_critics`` (two heads, the target takes their minimum) and ``ent_coef``
+(an entropy floor: ``alpha * H(mu(s))`` in the actor's objective and the soft
+value in the target, alpha fixed or learned per seed). Each episode's row of
+``metrics.csv`` reports the mean entropy of mu(s) in nats (``policy_entropy``)
+and the fraction of its steps where max mu(s) > 0.99 (``near_greedy_frac``).
 """
 
 from __future__ import annotations
@@ -48,9 +57,30 @@ import torch
 import saei
 from agents.base import Agent, td_loss
 from agents.config import PSADPGConfig
-from agents.networks import Actor, make_critic, update_target
+from agents.networks import Actor, TwinCritic, make_critic, update_target
 from agents.replay import Batch
 from agents.schedules import epsilon_mix
+
+#: A policy is "near greedy" in a state where its largest probability exceeds this.
+NEAR_GREEDY = 0.99
+
+
+def entropy(probs: torch.Tensor) -> torch.Tensor:
+    """Entropy in nats of probability vectors along the last axis.
+
+    Example:
+        >>> [round(abs(float(h)), 4) for h in entropy(torch.tensor([[0.5, 0.5], [1.0, 0.0]]))]
+        [0.6931, 0.0]
+    """
+    return -(probs * torch.log(probs.clamp(min=1e-12))).sum(-1)
+
+
+class LogAlpha(torch.nn.Module):
+    """The entropy coefficient of each seed in log space, ``(K, 1)``, from alpha = 1."""
+
+    def __init__(self, k: int) -> None:
+        super().__init__()
+        self.value = torch.nn.Parameter(torch.zeros(k, 1))
 
 
 class PSADPG(Agent):
@@ -81,6 +111,7 @@ class PSADPG(Agent):
 
     algo = "psadpg"
     surrogate = True
+    episode_stats = ("policy_entropy", "near_greedy_frac")
 
     def __init__(
         self,
@@ -93,7 +124,8 @@ class PSADPG(Agent):
     ) -> None:
         super().__init__(cfg, seeds, obs_space, n_actions, action_start, device)
         self.cfg: PSADPGConfig = cfg
-        self.critic = make_critic(
+        build = TwinCritic if cfg.twin_critics else make_critic
+        self.critic = build(
             cfg.critic, self.generators(1), obs_space, cfg.hidden, self.n_actions
         ).to(self.device)
         activation = "relu" if self.critic.encoder.image else "tanh"
@@ -112,6 +144,19 @@ class PSADPG(Agent):
         }
         self.optimizers = {"actor": self.actor_opt, "critic": self.critic_opt}
         self._eye = np.eye(self.n_actions, dtype=np.float32)
+        self.fixed_alpha = cfg.alpha()
+        self.target_entropy = cfg.target_entropy_ratio * float(np.log(self.n_actions))
+        if self.fixed_alpha is None:
+            self.log_alpha = LogAlpha(self.k).to(self.device)
+            self.modules["log_alpha"] = self.log_alpha
+            self.optimizers["alpha"] = torch.optim.Adam(self.log_alpha.parameters(), lr=cfg.lr)
+        self._stats: dict[str, np.ndarray] = {}
+
+    def alpha(self) -> torch.Tensor:
+        """Each seed's entropy coefficient, ``(K, 1)`` (a constant, or the learned one)."""
+        if self.fixed_alpha is not None:
+            return torch.full((self.k, 1), self.fixed_alpha, device=self.device)
+        return self.log_alpha.value.detach().exp()
 
     def probs(self, obs: torch.Tensor) -> torch.Tensor:
         """mu(s) for observations ``(K, B, ...)``, shape ``(K, B, n)``.
@@ -129,8 +174,15 @@ class PSADPG(Agent):
     def act(self, obs: np.ndarray, eps: float) -> np.ndarray:
         """The surrogate actions p' = (1 - eps) mu(s) + eps / n, ``(K, n)`` float32."""
         p = self.probs(self.obs_tensor(obs))[:, 0].double().cpu().numpy()
+        with np.errstate(divide="ignore", invalid="ignore"):
+            h = -np.where(p > 0, p * np.log(p), 0.0).sum(-1)
+        self._stats = {"policy_entropy": h, "near_greedy_frac": p.max(-1) > NEAR_GREEDY}
         mixed: np.ndarray = epsilon_mix(p, eps).astype(np.float32)
         return mixed
+
+    def act_stats(self) -> dict[str, np.ndarray]:
+        """mu(s)'s entropy (nats) and whether max mu(s) > :data:`NEAR_GREEDY`, per seed."""
+        return self._stats
 
     def stored_action_shape(self) -> tuple[int, ...]:
         """``(n,)``; ``(2n,)`` with ``store="interpolated"`` (one-hot, then probs)."""
@@ -179,22 +231,40 @@ class PSADPG(Agent):
         return torch.lerp(onehot, probs, weight)
 
     def update(self, batch: Batch) -> dict[str, torch.Tensor]:
-        """Critic step on the TD target, then a deterministic policy-gradient actor step."""
+        """Critic step on the TD target, a deterministic policy-gradient actor step, then alpha."""
+        twin, bonus = self.cfg.twin_critics, self.fixed_alpha != 0.0
+        alpha = self.alpha()
         with torch.no_grad():
             f_next = self.critic_target.encoder(batch.next_obs)
-            q_next = self.critic_target(f_next, self.actor_target(f_next))
+            p_next = self.actor_target(f_next)
+            q_next = self.critic_target(f_next, p_next)
+            q_next = q_next.min(0).values if twin else q_next
+            if bonus:  # the soft value (see agents.config.PSADPGConfig)
+                q_next = q_next + alpha * entropy(p_next)
             target = batch.reward + batch.discount * (1.0 - batch.terminated) * q_next
         q = self.critic(self.critic.encoder(batch.obs), self.critic_input(batch.action))
-        loss = td_loss(q, target, self.cfg.loss == "huber")
+        huber = self.cfg.loss == "huber"
+        loss = td_loss(q, target.expand_as(q), huber).sum(0) if twin else td_loss(q, target, huber)
         self.descend(self.critic_opt, self.critic, loss.sum())
 
         # grad_theta J = E[ dQ/dp |_{p = mu(s)} dmu/dtheta ]: the critic (its
         # encoder included) is held fixed, only the actor's parameters move.
         with torch.no_grad():
             features = self.critic.encoder(batch.obs)
-        actor_loss = -self.critic(features, self.actor(features)).mean(-1)
+        p = self.actor(features)
+        q_pi = self.critic(features, p)
+        actor_loss = -(q_pi[0] if twin else q_pi).mean(-1)
+        if bonus:
+            h = entropy(p)
+            actor_loss = actor_loss - (alpha * h).mean(-1)
         self.descend(self.actor_opt, self.actor, actor_loss.sum())
-        return {"loss": loss.detach(), "actor_loss": actor_loss.detach()}
+        out = {"loss": loss.detach(), "actor_loss": actor_loss.detach()}
+        if self.fixed_alpha is None:  # SAC's rule: alpha falls while H(mu) is above the target
+            gap = h.detach().mean(-1, keepdim=True) - self.target_entropy
+            alpha_loss = (self.log_alpha.value * gap).sum()
+            self.descend(self.optimizers["alpha"], self.log_alpha, alpha_loss)
+            out["alpha"] = self.alpha().squeeze(-1)
+        return out
 
     def sync_target(self) -> None:
         """Hard (tau = 1, the paper's) or soft update of both target networks."""

@@ -119,6 +119,9 @@ def build_parser() -> argparse.ArgumentParser:
         >>> args = build_parser().parse_args(["dqn", "--double", "true", "--seeds", "0", "1"])
         >>> args.algo, args.double, args.seeds
         ('dqn', True, [0, 1])
+        >>> args = build_parser().parse_args(["psadpg", "--twin-critics", "--ent-coef", "auto"])
+        >>> args.twin_critics, args.ent_coef
+        (True, 'auto')
     """
     parser = _Parser(prog="saei-train", description="Train a saei agent.")
     sub = parser.add_subparsers(dest="algo", required=True)
@@ -141,14 +144,16 @@ def build_parser() -> argparse.ArgumentParser:
         defaults = make_config(algo)
         for f in config_fields(algo):
             default = getattr(defaults, f.name)
-            kind: Any = _bool if isinstance(default, bool) else type(default)
+            switch = isinstance(default, bool)  # --twin-critics alone means true
             target = p if f.name != "seed" else p.add_mutually_exclusive_group()
             target.add_argument(
                 _flag(f.name),
                 dest=f.name,
-                type=kind,
+                type=_bool if switch else type(default),
+                nargs="?" if switch else None,
+                const=True if switch else None,
                 choices=_CHOICES.get(f.name),
-                metavar=None if f.name in _CHOICES else f.name.upper(),
+                metavar="BOOL" if switch else None if f.name in _CHOICES else f.name.upper(),
                 help=f"default {default}",
             )
             if f.name == "seed":
