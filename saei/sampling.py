@@ -17,16 +17,13 @@ from __future__ import annotations
 
 import numbers
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any, Final, Literal
+from typing import Any, Final, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from saei.simplex import FloatArray, ProbabilityMap, mask_columns, validated
 from saei.spaces import ActionLayout
-
-if TYPE_CHECKING:  # transitional, with __getattr__ below
-    from saei.composite import surrogate_sampler as surrogate_sampler
 
 __all__ = [
     "SAMPLINGS",
@@ -267,18 +264,6 @@ def indices_from_uniform(probs: FloatArray, u: FloatArray) -> NDArray[np.int64]:
         array([2, 0])
     """
     return index_columns(np.moveaxis(probs, -1, 0), u)
-
-
-def __getattr__(name: str) -> Any:
-    """``surrogate_sampler``, now in :mod:`saei.composite`, for ``saei.policy``'s import.
-
-    Transitional: remove once ``saei/policy.py`` imports it from ``saei.composite``.
-    """
-    if name == "surrogate_sampler":
-        from saei.composite import surrogate_sampler
-
-        return surrogate_sampler
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class ActionSampler:
