@@ -82,6 +82,29 @@ LEARNERS = {
         "SB3 SAC + OneHotReplayBuffer", "sb3", "SAC", (), 3, 1100, SB3_GAMES, probe=True
     ),
 }
+#: The simplex learners' screening (issue 24): 3 seeds, Breakout, Freeway, SpaceInvaders.
+SCREEN_GAMES = ("Breakout", "Freeway", "SpaceInvaders")
+EXPECTED = ("--critic", "expected")
+
+
+def _auto(ratio: float) -> tuple[str, ...]:
+    return ("--ent-coef", "auto", "--target-entropy-ratio", str(ratio))
+
+
+SCREENING = {
+    "psadpg-exp": ("PSADPG expected", EXPECTED),
+    "psadpg-exp-twin": ("PSADPG expected + twin", (*EXPECTED, "--twin-critics")),
+    "psadpg-exp-ent0.3": ("PSADPG expected + alpha auto (0.3 log n)", (*EXPECTED, *_auto(0.3))),
+    "psadpg-exp-ent0.6": ("PSADPG expected + alpha auto (0.6 log n)", (*EXPECTED, *_auto(0.6))),
+    "psadpg-icl-ent": (
+        "PSADPG + ICL + alpha auto (0.89 log n)",
+        ("--store", "interpolated", "--ent-coef", "auto"),
+    ),
+}
+LEARNERS |= {
+    name: Learner(label, "ours", "psadpg", flags, 3, 1300, SCREEN_GAMES, probe=True)
+    for name, (label, flags) in SCREENING.items()
+}
 
 
 def env_id(game: str) -> str:
