@@ -105,6 +105,29 @@ LEARNERS |= {
     name: Learner(label, "ours", "psadpg", flags, 3, 1300, SCREEN_GAMES, probe=True)
     for name, (label, flags) in SCREENING.items()
 }
+SIMPLEX = "saei.integrations.sb3_simplex:"
+LEARNERS |= {
+    "sb3-td3-simplex": Learner(
+        "SB3 TD3 + SimplexTD3Policy (floor noise)",
+        "sb3",
+        "TD3",
+        ("--policy", SIMPLEX + "SimplexTD3Policy", "--simplex-floor"),
+        3,
+        1000,
+        SCREEN_GAMES,
+        probe=True,
+    ),
+    "sb3-sac-simplex": Learner(
+        "SB3 SAC + SimplexSACPolicy",
+        "sb3",
+        "SAC",
+        ("--policy", SIMPLEX + "SimplexSACPolicy"),
+        3,
+        1100,
+        SCREEN_GAMES,
+        probe=True,
+    ),
+}
 
 
 def env_id(game: str) -> str:

@@ -5,7 +5,10 @@ MinAtar's torso, centered RMSProp, replay, batch, target copies, no gradient
 clipping, MinAtar's epsilon by frames); TD3, SAC, ... through
 ``saei.SurrogateProbabilityEnv`` with ``OneHotReplayBuffer`` and the same
 torso, optimiser, replay, batch, learning start and gamma, SB3's defaults
-otherwise. ``--policy MODULE:CLASS`` and ``--kwargs JSON`` make variants.
+otherwise. ``--policy MODULE:CLASS`` and ``--kwargs JSON`` make variants;
+``--simplex-floor`` explores TD3 / DDPG with
+:class:`saei.integrations.sb3_simplex.SimplexFloorNoise` on MinAtar's epsilon
+schedule (1 to 0.1 over the first 100000 frames, as our learners' epsilon).
 
 ``CheckpointCallback(save_replay_buffer=True)`` keeps the newest model and
 replay (every ``--checkpoint-every`` steps and at the end); the next
@@ -45,6 +48,7 @@ from agents.envs import make_task_env
 from agents.schedules import LinearSchedule
 from saei.evaluation import EpisodePolicy, run_episodes
 from saei.integrations.sb3 import OneHotReplayBuffer, deploy
+from saei.integrations.sb3_simplex import SimplexFloorNoise
 from saei.sampling import Sampling
 
 PREFIX = "rl_model"  # CheckpointCallback's file names: PREFIX_STEP_steps.zip, ...
@@ -180,7 +184,12 @@ def train(args: argparse.Namespace) -> Any:
     if model is None:
         module, _, name = args.policy.rpartition(":")
         policy = getattr(importlib.import_module(module), name) if module else name
-        model = cls(policy, env, **(settings(args.algo, args.seed) | args.kwargs))
+        extra = dict(args.kwargs)
+        if args.simplex_floor:
+            o = minatar_overrides()
+            schedule = o["eps_start"], o["eps_end"], o["eps_steps"]
+            extra["action_noise"] = SimplexFloorNoise(env.action_space, *schedule)
+        model = cls(policy, env, **(settings(args.algo, args.seed) | extra))
     if args.algo == "DQN":  # MinAtar's schedule by frames, whatever the stage
         model.exploration_schedule = functools.partial(epsilon_at, frames=args.total_steps)
     episodes = keep_rows_to(args.out / "metrics.csv", model.num_timesteps)
@@ -245,6 +254,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--policy", default="MlpPolicy", help="SB3's name, or MODULE:CLASS")
     parser.add_argument(
         "--kwargs", type=json.loads, default={}, help="constructor arguments (JSON)"
+    )
+    parser.add_argument(
+        "--simplex-floor", action="store_true", help="TD3/DDPG: SimplexFloorNoise, 1 -> 0.1"
     )
     parser.add_argument("--eval-episodes", type=int, default=10)
     parser.add_argument("--max-steps", type=int, default=5_000, help="evaluation episodes' cap")

@@ -158,7 +158,9 @@ class SimplexBlocks:
         return th.stack(terms, dim=1).sum(dim=1, keepdim=True)
 
 
-def _blocks(action_space: spaces.Box, task_action_space: spaces.Space[Any] | None) -> SimplexBlocks:
+def _blocks(
+    action_space: spaces.Space[Any], task_action_space: spaces.Space[Any] | None
+) -> SimplexBlocks:
     if not (isinstance(action_space, spaces.Box) and len(action_space.shape) == 1):
         raise TypeError(f"simplex policies need a 1-D Box action space, received {action_space!r}")
     n = int(action_space.shape[0])
@@ -308,7 +310,7 @@ class SimplexTD3Policy(TD3Policy):
 
     def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Actor:
         kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
-        blocks = _blocks(self.action_space, self.task_action_space)  # type: ignore[arg-type]
+        blocks = _blocks(self.action_space, self.task_action_space)
         return SimplexActor(**kwargs, blocks=blocks).to(self.device)
 
     def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> Any:
@@ -374,7 +376,7 @@ class SimplexFloorNoise(ActionNoise):
 
     def __init__(
         self,
-        action_space: spaces.Box,
+        action_space: spaces.Space[Any],
         eps_start: float = 1.0,
         eps_end: float = 0.05,
         steps: int = 10_000,
