@@ -36,8 +36,8 @@ def td_loss(q: torch.Tensor, target: torch.Tensor, huber: bool) -> torch.Tensor:
 class Agent:
     """Base class: seeds, devices, optimiser steps and per-seed state dicts.
 
-    Subclasses set ``algo`` and fill ``self.modules`` / ``self.optimizers``
-    (saved in checkpoints by name).
+    Subclasses set ``algo`` and build their networks in :meth:`build`, filling
+    ``self.modules`` / ``self.optimizers`` (saved in checkpoints by name).
 
     Args:
         cfg: the algorithm's config (``cfg.seed`` is ignored: ``seeds`` rule).
@@ -75,6 +75,11 @@ class Agent:
         self.modules: dict[str, torch.nn.Module] = {}
         self.optimizers: dict[str, torch.optim.Optimizer] = {}
         self.rngs = [np.random.default_rng([s, 1]) for s in self.seeds]
+        self.build()
+
+    def build(self) -> None:
+        """Build the networks and optimisers (called once, at the end of ``__init__``)."""
+        raise NotImplementedError
 
     def generators(self, stream: int) -> list[torch.Generator]:
         """One initialisation generator per seed for network ``stream``."""

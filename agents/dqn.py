@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch
 
@@ -19,15 +18,10 @@ from agents.replay import Batch
 class DQN(Agent):
     """DQN agents, one per seed: epsilon-greedy on q(s), Huber loss, hard target copies.
 
-    Args:
-        cfg: a :class:`~agents.config.DQNConfig`.
-        seeds: one seed per agent.
-        obs_space: the single-env observation space.
-        n_actions: number of task actions.
-        action_start: the task space's ``start``.
-        device: where the networks live.
+    Args: as :class:`agents.base.Agent`, with a :class:`~agents.config.DQNConfig`.
 
     Example:
+        >>> import gymnasium as gym
         >>> from agents.config import DQNConfig
         >>> env = gym.make("Acrobot-v1")
         >>> agent = DQN(DQNConfig(), [0, 1, 2], env.observation_space, 3)
@@ -38,17 +32,11 @@ class DQN(Agent):
 
     algo = "dqn"
 
-    def __init__(
-        self,
-        cfg: DQNConfig,
-        seeds: Sequence[int],
-        obs_space: gym.Space[Any],
-        n_actions: int,
-        action_start: int = 0,
-        device: torch.device | str = "cpu",
-    ) -> None:
-        super().__init__(cfg, seeds, obs_space, n_actions, action_start, device)
-        self.cfg: DQNConfig = cfg
+    cfg: DQNConfig
+
+    def build(self) -> None:
+        """The networks, their targets and optimisers."""
+        cfg, obs_space = self.cfg, self.obs_space
         self.q = QNetwork(
             self.generators(0), obs_space, cfg.hidden, self.n_actions, cfg.dueling
         ).to(self.device)
@@ -61,6 +49,7 @@ class DQN(Agent):
         """argmax_a q(s, a) for observations ``(K, B, ...)``, shape ``(K, B)``.
 
         Example:
+            >>> import gymnasium as gym
             >>> from agents.config import DQNConfig
             >>> agent = DQN(DQNConfig(), [0], gym.make("CartPole-v1").observation_space, 2)
             >>> agent.greedy(torch.zeros(1, 5, 4)).shape

@@ -47,7 +47,7 @@ and the fraction of its steps where max mu(s) > 0.99 (``near_greedy_frac``).
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -86,13 +86,7 @@ class LogAlpha(torch.nn.Module):
 class PSADPG(Agent):
     """PSADPG agents, one per seed: a softmax actor mu(s) and a critic Q(s, p).
 
-    Args:
-        cfg: a :class:`~agents.config.PSADPGConfig`.
-        seeds: one seed per agent.
-        obs_space: the single-env observation space.
-        n_actions: number of task actions.
-        action_start: the task space's ``start``.
-        device: where the networks live.
+    Args: as :class:`agents.base.Agent`, with a :class:`~agents.config.PSADPGConfig`.
 
     Example:
         >>> from agents.config import PSADPGConfig
@@ -113,17 +107,11 @@ class PSADPG(Agent):
     surrogate = True
     episode_stats = ("policy_entropy", "near_greedy_frac")
 
-    def __init__(
-        self,
-        cfg: PSADPGConfig,
-        seeds: Sequence[int],
-        obs_space: gym.Space[Any],
-        n_actions: int,
-        action_start: int = 0,
-        device: torch.device | str = "cpu",
-    ) -> None:
-        super().__init__(cfg, seeds, obs_space, n_actions, action_start, device)
-        self.cfg: PSADPGConfig = cfg
+    cfg: PSADPGConfig
+
+    def build(self) -> None:
+        """The networks, their targets and optimisers."""
+        cfg, obs_space = self.cfg, self.obs_space
         build = TwinCritic if cfg.twin_critics else make_critic
         self.critic = build(
             cfg.critic, self.generators(1), obs_space, cfg.hidden, self.n_actions
