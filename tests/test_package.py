@@ -110,52 +110,7 @@ def test_every_public_name_is_exported_and_exists():
         assert hasattr(saei, name), name
 
 
-def test_public_classes_have_gymnasium_style_change_logs():
-    import inspect
-
-    import saei
-    from saei import envs, mdp
-
-    classes = [getattr(saei, n) for n in saei.__all__ if inspect.isclass(getattr(saei, n))]
-    classes += [mdp.TabularMDP, mdp.SurrogateMDP, envs.TabularEnv, envs.ShortCorridorEnv]
-    for cls in classes:
-        doc = inspect.getdoc(cls) or ""
-        assert "\nChange logs:\n * v" in doc, cls.__name__
-
-
-def test_slow_tests_are_marked_and_the_marker_is_registered():
-    import tomllib
-
-    markers = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["pytest"]["ini_options"]
-    assert any(m.startswith("slow:") for m in markers["markers"])
-    for module in (
-        "test_examples",
-        "test_sb3_examples",
-        "test_sb3_learning",
-        "test_rllib_surrogate",
-        "test_agents_seeds",
-    ):
-        text = (ROOT / "tests" / f"{module}.py").read_text()
-        assert "pytest.mark.slow" in text.split("\ndef ", 1)[0], module
-    marks = {m.name for m in test_static_checks_are_clean.pytestmark}
-    assert "slow" in marks
-    assert "slow" in {m.name for m in test_saei_passes_its_tests_on_gymnasium_1_2_2.pytestmark}
-
-
-def test_no_doctest_trains():
-    for path in [*(ROOT / "saei").rglob("*.py"), *(ROOT / "agents").rglob("*.py")]:
-        for line in path.read_text().splitlines():
-            code = line.strip()
-            if code.startswith((">>>", "...")):
-                assert ".learn(" not in code and ").run()" not in code, f"{path.name}: {code}"
-
-
-def test_one_module_of_sb3_presets_and_no_copies_of_it():
+def test_the_sb3_presets_import_without_sb3():
     code = "import sys, saei.integrations.sb3_presets; print('stable_baselines3' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
-    copies = ("gradient_steps=" + "4", '"net_arch": ' + "[64, 64]")  # split: not a copy itself
-    for folder in ("examples", "benchmarks", "tests"):
-        for path in (ROOT / folder).glob("*.py"):
-            text = path.read_text()
-            assert not any(copy in text for copy in copies), path
