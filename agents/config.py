@@ -7,16 +7,10 @@ tanh layers. What the paper leaves to the OpenAI-baselines DQN it follows is
 taken from there: replay 50000, batch 32, learning starts at 1000, one update
 per environment step.
 
-For Atari the paper says only "the setup is almost the same" with the Nature
-DQN convolutional torso and 512-unit ReLU layers. :func:`atari_overrides`
-holds the few values that must differ on Atari for learning to be sane
-(discount 0.99 instead of 1.0 with episodes of thousands of steps, the
-baselines Atari learning rate, replay size and update frequency).
-
-On MinAtar, :func:`minatar_overrides` holds the settings of MinAtar's own DQN
-(kenjyoung/MinAtar, ``examples/dqn.py``, the constants at its top and the
-``optim.RMSprop`` call), for DQN and PSADPG alike: one 3x3 conv with 16
-channels and a 128-unit layer, centered RMSProp, Huber loss.
+For Atari the paper says only "the setup is almost the same" (Nature DQN
+torso, 512-unit ReLU layers); :func:`atari_overrides` holds the values that
+must differ there. On MinAtar, :func:`minatar_overrides` holds the settings of
+MinAtar's own DQN, for DQN and PSADPG alike.
 """
 
 from __future__ import annotations
@@ -81,24 +75,17 @@ class CommonConfig:
     """Settings shared by every algorithm: environment, loop, replay, schedule.
 
     Args:
-        env_id: Gymnasium id of the task env (discrete actions), e.g. ``Acrobot-v1``
-            or ``ALE/Amidar-v5``.
-        total_steps: environment steps to train for.
+        env_id: Gymnasium id of the task env (discrete actions), e.g. ``ALE/Amidar-v5``.
         seed: seeds the networks, the replay sampling, the env and its sampling
             (a run of several seeds has one config per seed).
         lr: learning rate (actor and critic alike).
         optimizer: ``adam`` (the paper's) or ``rmsprop``: centered RMSProp with
             MinAtar's ``alpha=0.95``, ``eps=0.01`` (:data:`RMSPROP_ALPHA`, ...).
-        gamma: discount factor.
-        buffer_size: replay capacity in transitions.
-        batch_size: minibatch size.
         learning_starts: environment steps before the first update.
         train_freq: one update every ``train_freq`` environment steps.
         target_update: steps between target-network updates.
         tau: target update coefficient; 1.0 is the paper's hard copy.
-        eps_start: initial exploration epsilon.
-        eps_end: final exploration epsilon.
-        eps_steps: steps over which epsilon is annealed linearly.
+        eps_steps: steps over which epsilon is annealed linearly from ``eps_start``.
         n_step: length of the bootstrapped return (1 is the paper's TD(0)).
         hidden: width of the fully connected layers (64 classic, 512 Atari).
         loss: critic / Q loss, ``mse`` (Algorithm 1) or ``huber`` (baselines DQN).
@@ -107,10 +94,8 @@ class CommonConfig:
             returns are always the true ones.
         checkpoint_every: steps between checkpoints (0: only at the end / on a signal).
         torch_threads: ``torch.set_num_threads``; 1 is fastest for these small nets.
-            At most :data:`MAX_TORCH_THREADS` (256): more threads than any CPU
-            has cores gain nothing, and OpenMP crashes when asked for 100000.
-            The bound is fixed, not this machine's core count, so a run's
-            config stays valid on every machine that resumes or evaluates it.
+            At most :data:`MAX_TORCH_THREADS`, a fixed bound (not this machine's
+            cores) so a config stays valid wherever it is resumed.
 
     Example:
         >>> CommonConfig().lr, CommonConfig().gamma, CommonConfig().eps_steps
@@ -141,10 +126,7 @@ class CommonConfig:
     torch_threads: int = 1
 
     def validate(self) -> None:
-        """Raise ``ValueError`` naming the first setting that is out of range.
-
-        Every float must be finite (NaN fails every ``<`` comparison, so it is
-        checked first), then each setting must lie in its range.
+        """Raise ``ValueError`` naming the first setting that is not finite or out of range.
 
         Example:
             >>> CommonConfig(batch_size=0).validate()
@@ -156,7 +138,7 @@ class CommonConfig:
             ...
             agents.config.ConfigError: lr must be a finite number, got nan
         """
-        for f in dataclasses.fields(self):
+        for f in dataclasses.fields(self):  # first: NaN fails every comparison below
             value = getattr(self, f.name)
             if isinstance(value, float) and not math.isfinite(value):
                 raise ConfigError(f"{f.name} must be a finite number, got {value}")
@@ -201,40 +183,24 @@ class PSADPGConfig(CommonConfig):
     """PSADPG: DDPG on the surrogate interface with a softmax actor.
 
     Args:
-        critic: ``concat`` (the default: the paper's state embedding merged with
-            p, with a tanh/ReLU after the merge; best of the two on Acrobot-v1 over
-            5 seeds, see ``docs/results.md``), ``expected`` (Q(s, p) = p . q(s),
-            the surrogate Q of the theorem) or ``concat-linear`` (the paper read
-            literally: no nonlinearity after the merge, so Q = f(s) + c . p; kept
-            only to show its defect).
-        store: what the critic is trained on (the critic input of the stored
-            transitions). ``onehot``: the one-hot of the sampled task action (the
-            paper's choice); ``probs``: the probability vector it was sampled
-            from (ablation); ``interpolated``: DA-AC's interpolated critic
-            learning (He, Mahmood & White, arXiv 2506.16608), both are stored
-            and every critic update trains on ``w * p + (1 - w) * onehot(a)``
+        critic: one of :data:`CRITICS` (see :mod:`agents.networks`); ``concat``,
+            the paper's, was the best of the two on Acrobot-v1 (``docs/results.md``).
+        store: the critic input of stored transitions: ``onehot``, the sampled
+            task action (the paper's); ``probs``, the vector it was sampled from
+            (ablation); ``interpolated``: DA-AC's interpolated critic learning (He,
+            Mahmood & White, arXiv 2506.16608), ``w * p + (1 - w) * onehot(a)``
             with ``w ~ U[0, 1]`` drawn afresh per sampled transition.
-        actor_lr: the actor's learning rate; 0 (default) means ``lr``, the
-            paper's single rate. Adam moves every actor weight by about ``lr`` per
-            step whatever the size of dQ/dp, so where the optimum is a stochastic
-            policy (the short corridor) a smaller actor rate is needed for p to
-            settle instead of swinging between the vertices.
-        twin_critics: two critic heads on the critic's encoder (each its own
-            hidden layer and output), both trained on the same target; the
-            target takes their minimum (TD3's clipped double Q, as DA-AC) and
-            the actor ascends the first head, as TD3's does.
-        ent_coef: the entropy bonus alpha of the actor's objective,
-            ``Q(s, mu(s)) + alpha * H(mu(s))`` (H in nats): ``"0"`` (the
-            paper: none), a number >= 0, or ``"auto"``: alpha learned per seed
-            in log space from 1 (SAC's rule, Adam at ``lr``) so that H(mu(s))
-            tracks ``target_entropy_ratio * log(n)``. With alpha > 0 the
-            target gets the soft value too, ``y = r + gamma (1 - terminated)
-            (Q'(s', mu'(s')) + alpha * H(mu'(s')))``: the critic then values
-            the entropy the actor is paid for, as in SAC, instead of a policy
-            that is greedier than the one acting.
+        actor_lr: the actor's learning rate; 0 means ``lr``. Where the optimum is
+            stochastic (the short corridor), a smaller one lets p settle instead of
+            swinging between the vertices (Adam steps by about ``lr`` whatever dQ/dp).
+        twin_critics: two critic heads on one encoder, trained on the same target,
+            which takes their minimum (TD3's clipped double Q); the actor ascends head 1.
+        ent_coef: alpha in the actor's ``Q(s, mu(s)) + alpha * H(mu(s))``: ``"0"``
+            (the paper), a number >= 0, or ``"auto"`` (learned per seed in log space
+            from 1, SAC's rule, so that H tracks ``target_entropy_ratio * log(n)``).
+            With alpha > 0 the target gets the soft value too, as in SAC.
         target_entropy_ratio: the target entropy of ``ent_coef="auto"`` as a
-            fraction of the uniform policy's, in (0, 1] (CleanRL's discrete
-            SAC uses 0.89).
+            fraction of the uniform policy's, in (0, 1] (CleanRL's discrete SAC: 0.89).
 
     Example:
         >>> PSADPGConfig().critic, PSADPGConfig().store, PSADPGConfig().ent_coef
@@ -317,10 +283,9 @@ class DQNConfig(CommonConfig):
 
 @dataclass(frozen=True)
 class AlgorithmSpec:
-    """One registered algorithm: its config class and its agent class.
+    """One registered algorithm: its config class and its agent class (``"module:Class"``).
 
-    The agent is named as ``"module:Class"`` and imported on first use, so this
-    module (and everything that only reads configs) stays free of torch.
+    The agent is imported on first use, so code that only reads configs stays free of torch.
 
     Example:
         >>> REGISTRY["dqn"].agent_class().__name__
@@ -380,17 +345,10 @@ def atari_overrides() -> dict[str, Any]:
 def minatar_overrides() -> dict[str, Any]:
     """Defaults that replace the classic-control ones on MinAtar envs (both algorithms).
 
-    From kenjyoung/MinAtar ``examples/dqn.py``: ``BATCH_SIZE = 32``,
-    ``REPLAY_BUFFER_SIZE = 100000``, ``TARGET_NETWORK_UPDATE_FREQ = 1000``,
-    ``TRAINING_FREQ = 1``, ``FIRST_N_FRAMES = 100000`` (epsilon annealing),
-    ``REPLAY_START_SIZE = 5000``, ``END_EPSILON = 0.1``, ``STEP_SIZE = 0.00025``,
-    ``GAMMA = 0.99``, ``optim.RMSprop(..., alpha=SQUARED_GRAD_MOMENTUM (0.95),
-    centered=True, eps=MIN_SQUARED_GRAD (0.01))``, ``f.smooth_l1_loss`` (Huber)
-    and its ``QNetwork``: one 3x3 conv with 16 channels, stride 1, then 128
-    ReLU units (the conv is picked by :func:`agents.networks.conv_layers` for
-    10x10 frames). Rewards are not clipped there (MinAtar's are already small
-    integers). One difference: MinAtar anneals epsilon over the 100000 frames
-    *after* the 5000 random ones; here over the first 100000 frames.
+    The constants at the top of kenjyoung/MinAtar ``examples/dqn.py``, its
+    ``optim.RMSprop`` call and ``smooth_l1_loss``; its one 3x3x16 conv is picked
+    by :func:`agents.networks.conv_layers` for 10x10 frames. One difference:
+    MinAtar anneals epsilon over the 100000 frames *after* the 5000 random ones.
 
     Example:
         >>> o = minatar_overrides()

@@ -2,18 +2,15 @@
 
 Every parameter of an ensemble layer has shape ``(K, ...)``: slice ``k`` is
 the network of seed ``k``, initialised from that seed's own generator exactly
-as it would be if it were trained alone. Inputs carry the same leading axis,
-``(K, batch, features)``, so one batched matmul (``torch.baddbmm``) or one
-grouped convolution runs all K networks; a loss summed over seeds gives each
-slice exactly the gradient of its own loss, and Adam, being elementwise, keeps
-the seeds independent. The only cross-seed operation a learner needs,
-gradient-norm clipping, is done per seed by :func:`clip_grad_norm_per_seed`.
+as if it were trained alone. Inputs are ``(K, batch, features)``, so one batched
+matmul or grouped convolution runs all K networks; a loss summed over seeds
+gives each slice exactly the gradient of its own loss, and Adam, being
+elementwise, keeps the seeds independent (gradient clipping is done per seed by
+:func:`clip_grad_norm_per_seed`).
 
-Checkpoints are per seed: :func:`seed_slice` cuts one seed's state out of a
-module's or optimiser's ``state_dict`` and :func:`stack_seeds` puts several
-back together. The rule that makes both generic: every tensor of rank >= 1 in
-those state dicts has the seed axis first (0-d tensors, such as Adam's step
-count, are shared).
+Checkpoints are per seed (:func:`seed_slice`, :func:`stack_seeds`): every tensor
+of rank >= 1 in a module's or optimiser's state dict has the seed axis first
+(0-d ones, such as Adam's step count, are shared).
 """
 
 from __future__ import annotations
@@ -50,13 +47,8 @@ def _uniform(gens: Sequence[torch.Generator], shape: tuple[int, ...], bound: flo
 class EnsembleLinear(nn.Module):
     """K fully connected layers: ``(K, B, in) -> (K, B, out)``.
 
-    Initialised like ``torch.nn.Linear`` (weights and biases uniform in
-    ``+-1/sqrt(in)``), each slice from its own generator.
-
-    Args:
-        gens: one generator per seed (consumed in construction order).
-        in_features: input width.
-        out_features: output width.
+    Initialised like ``torch.nn.Linear``, each slice from its own generator
+    (``gens``, one per seed, consumed in construction order).
 
     Example:
         >>> gens = [torch_generator(s, 0) for s in (0, 1)]
@@ -82,15 +74,8 @@ class EnsembleConv2d(nn.Module):
     """K convolutions as one grouped convolution over seed-major channels.
 
     Works on the layout ``(B, K * C, H, W)`` (seed k's channels are block k),
-    which :class:`EnsembleConvStack` converts to and from. Initialised like
-    ``torch.nn.Conv2d``.
-
-    Args:
-        gens: one generator per seed.
-        in_channels: channels per seed.
-        out_channels: output channels per seed.
-        kernel_size: square kernel size.
-        stride: stride.
+    which :class:`EnsembleConvStack` converts to and from; channels are per seed.
+    Initialised like ``torch.nn.Conv2d``.
 
     Example:
         >>> conv = EnsembleConv2d([torch_generator(s, 0) for s in (0, 1)], 4, 8, 3)
@@ -124,8 +109,6 @@ class EnsembleConvStack(nn.Module):
     """ReLU convolutions then flatten: ``(K, B, C, H, W) -> (K, B, features)``.
 
     Args:
-        gens: one generator per seed.
-        in_channels: input channels per seed.
         layers: ``(out_channels, kernel_size, stride)`` per layer.
 
     Example:

@@ -1,33 +1,19 @@
 """Environments: look-up with clear errors, the task env, and one env per seed.
 
 :func:`make_task_env` checks the id before building anything (so a typo fails
-before a run directory is touched), imports ``ale_py`` for Atari ids and
-refuses envs whose actions are not ``Discrete``. Everything else is
-Gymnasium's own wrappers: ``AtariPreprocessing`` (84x84 grayscale, frame skip
-4 with max-pooling, up to 30 no-op starts) and a 4-frame
-``FrameStackObservation`` on Atari; ``FlattenObservation`` +
-``DtypeObservation`` for one-hot float32 observations of ``Discrete``
-observation spaces (Taxi, FrozenLake). MinAtar ids (``MinAtar/Breakout-v1``
-...) register themselves on first use (``minatar.gym.register_envs()``:
-Gymnasium 1.x does not load the package's entry point) and their
-channel-last 10x10xC grids become channel-first bool arrays
-(:class:`ChannelFirst`), kept as 1 byte per cell in replay.
+before a run directory is touched); beyond that it uses Gymnasium's own
+wrappers. MinAtar ids register themselves on first use (Gymnasium 1.x does not
+load the package's entry point).
 
-:func:`make_seed_envs` builds what the training loop steps: a
-``SyncVectorEnv`` with one sub-env per seed, each ``RecordEpisodeStatistics``
-(true scores and lengths) -> ``ClipReward`` (Atari: the learner sees clipped
-rewards) -> the agent's own wrapper (PSADPG: ``saei.SurrogateProbabilityEnv``).
-One surrogate wrapper per seed rather than one ``saei`` vector wrapper around
-all of them, because each seed needs its own sampling stream to be the
-stream it would have alone. Autoreset is Gymnasium's ``SAME_STEP`` mode: a
-finished sub-env is reset inside the step, its final observation and info are
-in ``infos["final_obs"]`` / ``infos["final_info"]``.
+:func:`make_seed_envs` builds what the training loop steps: a ``SyncVectorEnv``
+(``SAME_STEP`` autoreset) with one sub-env per seed. One surrogate wrapper per
+seed rather than one ``saei`` vector wrapper around all of them, because each
+seed needs its own sampling stream to be the stream it would have alone.
 """
 
 from __future__ import annotations
 
 import contextlib
-import functools
 import signal
 import threading
 from collections.abc import Callable, Iterator, Sequence
@@ -50,10 +36,6 @@ class ObservationSpaceError(TypeError):
     """The environment's observations are not a space the networks take (``Box``, ``Discrete``)."""
 
 
-MINATAR_PREFIX = "MinAtar/"
-MINATAR_GAMES = ("Asterix", "Breakout", "Freeway", "Seaquest", "SpaceInvaders")
-
-
 def is_minatar(env_id: str) -> bool:
     """Whether ``env_id`` names a MinAtar game (``MinAtar/Breakout-v1``, ...).
 
@@ -63,7 +45,7 @@ def is_minatar(env_id: str) -> bool:
         >>> is_minatar("MinAtar/Breakout-v1"), is_minatar("ALE/Breakout-v5")
         (True, False)
     """
-    return env_id.startswith(MINATAR_PREFIX)
+    return env_id.startswith("MinAtar/")
 
 
 @contextlib.contextmanager
@@ -197,10 +179,10 @@ def is_atari(env_id: str) -> bool:
 def make_task_env(env_id: str, **kwargs: Any) -> gym.Env[Any, Any]:
     """Build the task env ``env_id`` ready for the learners.
 
-    Atari ids get Gymnasium's ``AtariPreprocessing`` and a 4-frame stack
-    (observations uint8 (4, 84, 84)); MinAtar ids are made channel-first bool
-    (:class:`ChannelFirst`, e.g. (4, 10, 10) on Breakout); ``Discrete``
-    observations are one-hot encoded as float32.
+    Atari ids get Gymnasium's ``AtariPreprocessing`` (84x84 grayscale, frame
+    skip 4, up to 30 no-op starts) and a 4-frame stack; MinAtar ids are made
+    channel-first bool (:class:`ChannelFirst`); ``Discrete`` observations are
+    one-hot encoded as float32.
 
     Args:
         env_id: a Gymnasium id.
@@ -222,8 +204,7 @@ def make_task_env(env_id: str, **kwargs: Any) -> gym.Env[Any, Any]:
         agents.envs.ActionSpaceError: Pendulum-v1 has action space Box(-2.0, 2.0, (1,), float32); \
 the agents need a Discrete action space
     """
-    spec = _spec(env_id)
-    atari = isinstance(spec.entry_point, str) and spec.entry_point.startswith("ale_py")
+    atari = is_atari(env_id)
     if atari:
         kwargs = {"obs_type": "grayscale", "frameskip": 1, **kwargs}
     try:
@@ -261,6 +242,8 @@ def make_seed_env(
 ) -> gym.Env[Any, Any]:
     """One seed's training env: task env -> episode statistics -> reward clipping -> ``wrap``.
 
+    The statistics are the true scores; with ``clip_rewards`` only the learner sees clipped ones.
+
     Example:
         >>> env = make_seed_env("CartPole-v1", lambda e: e, clip_rewards=True)
         >>> [type(w).__name__ for w in (env, env.env)]
@@ -272,10 +255,6 @@ def make_seed_env(
     return wrap(env)
 
 
-def _given(env: gym.Env[Any, Any]) -> gym.Env[Any, Any]:
-    return env
-
-
 def vectorize(envs: Sequence[gym.Env[Any, Any]]) -> SyncVectorEnv:
     """One ``SyncVectorEnv`` (``SAME_STEP`` autoreset) over already built sub-envs.
 
@@ -284,7 +263,7 @@ def vectorize(envs: Sequence[gym.Env[Any, Any]]) -> SyncVectorEnv:
         >>> v.num_envs, v.metadata["autoreset_mode"].name
         (2, 'SAME_STEP')
     """
-    fns = [functools.partial(_given, env) for env in envs]
+    fns = [lambda env=env: env for env in envs]
     return SyncVectorEnv(fns, autoreset_mode=AutoresetMode.SAME_STEP)
 
 
@@ -326,7 +305,6 @@ def step_info(infos: dict[str, Any], key: str) -> np.ndarray:
 
 
 __all__ = [
-    "MINATAR_GAMES",
     "ActionSpaceError",
     "ChannelFirst",
     "EnvSpecError",

@@ -11,13 +11,9 @@ ones to floating-point noise.
 Each seed writes an ordinary run directory (``metrics.csv``, ``summary.json``,
 ``checkpoint.pt``; see :mod:`agents.metrics` and :mod:`agents.checkpoint`).
 Checkpoints are written every ``checkpoint_every`` steps, at the end and on
-SIGINT/SIGTERM, all seeds' together (a crash at any moment leaves a batch that
-resumes). ``resume`` truncates each ``metrics.csv`` back to what its
-checkpoint recorded, so rows written after the last checkpoint are recomputed,
-never duplicated, and none are lost. Classic-control runs resume bit for bit.
-Atari (ALE) envs do not survive pickling with their emulator state, so a
-resumed Atari run starts fresh episodes: the unfinished ones are dropped (no
-row is written for them) and training continues to the same total steps.
+SIGINT/SIGTERM, all seeds' together. Classic-control runs resume bit for bit;
+Atari emulators cannot be pickled, so a resumed Atari run starts fresh episodes
+(the unfinished ones are dropped) and trains to the same total steps.
 """
 
 from __future__ import annotations
@@ -143,19 +139,8 @@ def make_replay(agent: Agent, cfg: CommonConfig, device: torch.device | str = "c
     return SeedReplay(buffers, writers, cfg.batch_size, device)
 
 
-def available_memory() -> int | None:
-    """Bytes of memory this machine can still give (``MemAvailable``), ``None`` if unknown."""
-    try:
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemAvailable:"):
-                return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return None
-
-
 def check_memory(needed: int, what: str) -> None:
-    """Refuse, before allocating, what cannot fit in the memory available now.
+    """Refuse, before allocating, what cannot fit in the memory available now (``MemAvailable``).
 
     Raises:
         ConfigError: ``needed`` bytes exceed the available memory.
@@ -166,7 +151,12 @@ def check_memory(needed: int, what: str) -> None:
         ...
         agents.config.ConfigError: a replay buffer needs 1208925819614629.2 GB; this machine has ...
     """
-    available = available_memory()
+    try:
+        meminfo = Path("/proc/meminfo").read_text().splitlines()
+    except OSError:  # not Linux: unknown, so nothing is refused
+        meminfo = []
+    kib = [int(line.split()[1]) for line in meminfo if line.startswith("MemAvailable:")]
+    available = kib[0] * 1024 if kib else None
     if available is not None and needed > available:
         raise ConfigError(
             f"{what} needs {needed / 1e9:.1f} GB; this machine has {available / 1e9:.1f} GB "
@@ -208,7 +198,7 @@ class Trainer:
     """One training run of ``algo`` for one or several seeds (fresh or resumed).
 
     Args:
-        algo: ``psadpg`` or ``dqn``.
+        algo: a name of :data:`agents.config.REGISTRY`.
         cfg: its config; ``cfg.seed`` is the seed when ``seeds`` is not given.
             Ignored on resume (each checkpoint's config is used).
         out_dirs: one run directory per seed (a single path for one seed).
@@ -216,15 +206,12 @@ class Trainer:
         resume: continue from each ``out_dir/checkpoint.pt``.
         overwrite: replace the runs already in ``out_dirs`` (their own files
             only, removed once the env and agents are built).
-        progress: show a tqdm progress bar.
         device: ``cpu``, ``cuda`` or ``auto``.
         compile: what goes through ``torch.compile`` (:data:`COMPILE_MODES`):
-            ``none``; ``optimizer``, the optimiser steps (their elementwise
-            kernels fused: pays once the networks are large, e.g. MinAtar's);
-            ``update``, the whole update (graph breaks at ``autograd.grad``).
+            ``none``, ``optimizer`` (the optimiser steps: pays once the networks
+            are large, e.g. MinAtar's) or ``update`` (the whole update).
         tensorboard: a directory for TensorBoard logs (one sub-directory per seed).
-        total_steps: on resume, a new ``total_steps`` (extends finished runs or
-            shortens unfinished ones); ``None`` keeps the checkpoints' own.
+        total_steps: on resume, a new ``total_steps``; ``None`` keeps the checkpoints' own.
 
     Example:
         >>> from agents.config import make_config

@@ -1,29 +1,20 @@
 """Networks for K seeds at once: encoders, the softmax actor, the critics Q(s, p), q(s).
 
 Every module is built from :mod:`agents.ensemble` layers, so inputs and
-outputs carry a leading seed axis ``(K, B, ...)`` and slice ``k`` is the
-network of seed ``k``. Each module is an *encoder* (observation -> features)
-followed by the paper's fully connected layers:
-
-- vector observations: the encoder only flattens; then one 64-unit tanh layer
-  (the paper's classic-control networks);
-- frame stacks ``(C, H, W)``: a ReLU conv encoder (the Nature-DQN one for
-  84x84 Atari frames, MinAtar's single 3x3 conv for 10x10 grids) and ReLU
-  layers (512 units on Atari, 128 on MinAtar). uint8 frames are scaled by
-  1/255 inside the encoder, so replay keeps them as uint8.
+outputs carry a leading seed axis ``(K, B, ...)``. Each module is an *encoder*
+(flatten for vectors; for frame stacks ``(C, H, W)`` a ReLU conv stack, uint8
+frames scaled by 1/255 inside it) followed by the paper's fully connected
+layers (tanh for vectors, ReLU for frames).
 
 Critics Q(s, p) for PSADPG, selected by name in :func:`make_critic`:
 
-- ``expected``: Q(s, p) = p . q(s) with a DQN-style head q(s). This is the
-  surrogate Q-function of the theorem: linear in p, state dependent,
-  Q(s, one_hot(a)) is the task Q-value and dQ/dp = q(s).
+- ``expected``: Q(s, p) = p . q(s), the surrogate Q-function of the theorem:
+  linear in p, Q(s, one_hot(a)) is the task Q-value and dQ/dp = q(s).
 - ``concat``: the paper's architecture, the state embedding concatenated with p
   and merged by a fully connected layer, *with a nonlinearity after the merge*.
-- ``concat-linear``: the paper's words read literally ("linearly merged", then
-  "another linear layer"). Without a nonlinearity the critic collapses to
-  Q(s, p) = f(s) + c . p with the same c in every state, so dQ/dp cannot depend
-  on the state and the actor gets the same gradient everywhere. It is kept only
-  so the tests can show that defect.
+- ``concat-linear``: the paper's words read literally ("linearly merged"), which
+  collapse to Q(s, p) = f(s) + c . p: dQ/dp is the same in every state. Kept
+  only so the tests can show that defect.
 
 The critic (and DQN's q-network) owns the encoder; PSADPG's actor reads the
 critic's encoder output with gradients stopped, as DrQ and SAC-AE do.
@@ -76,9 +67,7 @@ class Encoder(nn.Module):
 
     Args:
         gens: one generator per seed.
-        obs_space: the (single-seed) observation ``Box``; a 3-D one is a frame
-            stack ``(C, H, W)`` whose frames must be at least as large as the
-            conv kernels.
+        obs_space: the (single-seed) observation ``Box``; a 3-D one is a frame stack.
 
     Raises:
         ObservationSpaceError: (a ``TypeError``) ``obs_space`` is not a ``Box``,
@@ -228,11 +217,7 @@ class ExpectedCritic(nn.Module):
 
 
 class ConcatCritic(nn.Module):
-    """The paper's critic: state embedding, merged with p, scalar output.
-
-    ``merge_activation`` is applied after the merge layer: ``tanh`` (classic
-    control) or ``relu`` (frames); ``None`` is the literal linear form whose
-    dQ/dp is the same in every state.
+    """The paper's critic: state embedding, merged with p, then ``merge_activation`` (or none).
 
     Example:
         >>> from agents.ensemble import torch_generator
@@ -271,8 +256,7 @@ Critic = ExpectedCritic | ConcatCritic
 class TwinCritic(nn.Module):
     """Two critics of one kind on one shared encoder: ``Q_1(s, p), Q_2(s, p)``, shape ``(2, K, B)``.
 
-    Each head has its own layers after the encoder (initialised apart), so the
-    two estimates differ as TD3's twin critics do, at the cost of one encoder.
+    Each head has its own layers after the encoder, initialised apart, as TD3's twin critics.
 
     Example:
         >>> from agents.ensemble import torch_generator

@@ -8,10 +8,9 @@ per seed, so each seed's replay contents and sampling stream are exactly those
 of the seed trained alone, and stacks their samples into ``(K, B, ...)``
 tensors on the training device.
 
-Replay lives in host memory (NumPy): it is the largest thing a run holds (the
-frame buffer's 7.1 KB per transition is 710 MB per seed at 100000
-transitions), host memory is the plentiful kind, and only a sampled minibatch
-crosses to the device per update (from pinned memory on CUDA).
+Replay lives in host memory (NumPy): it is the largest thing a run holds, host
+memory is the plentiful kind, and only a sampled minibatch crosses to the device
+per update (from pinned memory on CUDA).
 
 The bootstrapped target of a sampled transition is
 ``reward + discount * (1 - terminated) * V(next_obs)``: ``discount`` is gamma**k
@@ -52,20 +51,11 @@ def sample(buffer: ReplayBuffer | FrameReplayBuffer, batch_size: int) -> Batch:
         >>> sample(buf, 3).action.tolist()
         [1, 1, 1]
     """
-    out = {
-        name: np.zeros((batch_size, *shape), dtype)
-        for name, (shape, dtype) in buffer.field_specs().items()
-    }
-    buffer.sample_into(out)
-    return Batch(**{name: torch.from_numpy(out[name]) for name in FIELDS})
+    return Batch(*(field[0] for field in SeedReplay([buffer], [buffer], batch_size).sample()))
 
 
 class _ArrayStore:
-    """What both buffers share: named arrays with a write pointer, saved and restored whole.
-
-    Subclasses list their arrays in ``ARRAYS`` and keep ``ptr``, ``size``,
-    ``capacity`` and a seeded ``rng``; ``_extra_state`` holds anything else.
-    """
+    """What both buffers share: the arrays named in ``ARRAYS`` with a write pointer, saved whole."""
 
     ARRAYS: tuple[str, ...] = ()
     ptr: int
@@ -80,6 +70,10 @@ class _ArrayStore:
     def nbytes(self) -> int:
         """Bytes held by the stored arrays."""
         return sum(getattr(self, name).nbytes for name in self.ARRAYS)
+
+    def _advance(self) -> None:
+        self.ptr = self.ptr + 1 if self.ptr + 1 < self.capacity else 0
+        self.size = min(self.size + 1, self.capacity)
 
     def _extra_state(self) -> dict[str, Any]:
         return {}
@@ -115,12 +109,9 @@ class ReplayBuffer(_ArrayStore):
 
     Args:
         capacity: number of transitions kept (oldest overwritten first).
-        obs_shape: shape of one observation.
         action_shape: shape of one stored action (``()`` for a DQN index,
             ``(n,)`` for a PSADPG one-hot or probability vector).
-        gamma: discount; each transition stores ``gamma ** k`` for its k-step return.
-        obs_dtype: observation dtype.
-        action_dtype: stored action dtype.
+        gamma: the default ``discount`` of :meth:`add` (a 1-step return).
         seed: seeds the sampling generator.
 
     Example:
@@ -178,9 +169,7 @@ class ReplayBuffer(_ArrayStore):
         self.next_obs[i] = next_obs
         self.terminated[i] = terminated
         self.discount[i] = self.gamma if discount is None else discount
-        self.ptr = i + 1 if i + 1 < self.capacity else 0
-        if self.size < self.capacity:
-            self.size += 1
+        self._advance()
 
     def field_specs(self) -> dict[str, tuple[tuple[int, ...], Any]]:
         """Shape (of one transition) and dtype of each :class:`Batch` field."""
@@ -207,7 +196,6 @@ class NStepWriter:
     Args:
         buffer: the :class:`ReplayBuffer` to write into.
         n: return length (1 passes transitions straight through).
-        gamma: discount.
 
     Example:
         >>> buf = ReplayBuffer(10, (1,), (), gamma=0.5, action_dtype=np.int64)
@@ -247,9 +235,7 @@ class NStepWriter:
                 self._emit(next_obs, terminated)
 
     def _emit(self, next_obs: np.ndarray, terminated: bool) -> None:
-        ret = 0.0
-        for k, (_, _, r) in enumerate(self.pending):
-            ret += (self.gamma**k) * r
+        ret = sum((self.gamma**k) * r for k, (_, _, r) in enumerate(self.pending))
         obs, action, _ = self.pending.popleft()
         k = len(self.pending) + 1
         self.buffer.add(obs, action, ret, next_obs, terminated, False, self.gamma**k)
@@ -282,9 +268,6 @@ class FrameReplayBuffer(_ArrayStore):
         n_actions_shape: shape of one stored action (``()`` for an index).
         gamma: discount (1-step returns only).
         stack: frames per observation.
-        frame_shape: shape of one frame.
-        action_dtype: stored action dtype.
-        seed: seeds the sampling generator.
 
     Example:
         >>> buf = FrameReplayBuffer(100, (), gamma=0.99, stack=4, frame_shape=(2, 2),
@@ -343,9 +326,7 @@ class FrameReplayBuffer(_ArrayStore):
         self.terminated[i] = terminated
         self.pos[i] = min(self._episode_pos, self.stack - 1)
         self.valid[i] = valid
-        self.ptr = i + 1 if i + 1 < self.capacity else 0
-        if self.size < self.capacity:
-            self.size += 1
+        self._advance()
 
     def add(
         self,
@@ -367,18 +348,10 @@ class FrameReplayBuffer(_ArrayStore):
             self._new_episode = True
 
     def abandon_episode(self) -> None:
-        """Drop the unfinished episode's last transition (its next frame is unknown).
-
-        Used when training resumes without the env's state and starts a new episode.
-        """
+        """Drop the unfinished episode's last transition (resuming without the env's state)."""
         if not self._new_episode and self.size > 0:
             self.valid[(self.ptr - 1) % self.capacity] = False
         self._new_episode = True
-
-    def _stack_index(self, idx: np.ndarray) -> np.ndarray:
-        back = np.minimum(self._back[None, :], self.pos[idx][:, None].astype(np.int64))
-        index: np.ndarray = (idx[:, None] - back) % self.capacity
-        return index
 
     def field_specs(self) -> dict[str, tuple[tuple[int, ...], Any]]:
         """Shape (of one transition) and dtype of each :class:`Batch` field."""
@@ -415,7 +388,8 @@ class FrameReplayBuffer(_ArrayStore):
             raise ValueError("no sampleable transition in the replay buffer")
         flat = self.frames.shape[1:]
         for name, slots in (("obs", idx), ("next_obs", (idx + 1) % self.capacity)):
-            frames = self._stack_index(slots).ravel()
+            back = np.minimum(self._back[None, :], self.pos[slots][:, None].astype(np.int64))
+            frames = ((slots[:, None] - back) % self.capacity).ravel()
             np.take(self.frames, frames, axis=0, out=out[name].reshape(-1, *flat))
         np.take(self.action, idx, axis=0, out=out["action"])
         np.take(self.reward, idx, out=out["reward"])
@@ -438,7 +412,6 @@ class SeedReplay:
         writers: what each seed's transitions are added through (the buffer
             itself, or an :class:`NStepWriter` in front of it).
         batch_size: minibatch size per seed.
-        device: where sampled batches go.
 
     Example:
         >>> bufs = [ReplayBuffer(8, (2,), (), action_dtype=np.int64, seed=s) for s in (0, 1)]
@@ -461,11 +434,12 @@ class SeedReplay:
         self.device = torch.device(device)
         k = len(self.buffers)
         specs = self.buffers[0].field_specs()
-        pin = self.device.type == "cuda"
         self._host = {
-            name: torch.zeros((k, batch_size, *shape), dtype=_torch_dtype(dtype), pin_memory=pin)
+            name: torch.from_numpy(np.zeros((k, batch_size, *shape), dtype))
             for name, (shape, dtype) in specs.items()
         }
+        if self.device.type == "cuda":
+            self._host = {name: t.pin_memory() for name, t in self._host.items()}
         self._numpy = {name: t.numpy() for name, t in self._host.items()}
 
     def __len__(self) -> int:
@@ -482,14 +456,8 @@ class SeedReplay:
     ) -> None:
         """Add one step of every seed (arrays with a leading seed axis)."""
         for k, writer in enumerate(self.writers):
-            writer.add(
-                obs[k],
-                action[k],
-                float(reward[k]),
-                next_obs[k],
-                bool(terminated[k]),
-                bool(truncated[k]),
-            )
+            r, term, trunc = float(reward[k]), bool(terminated[k]), bool(truncated[k])
+            writer.add(obs[k], action[k], r, next_obs[k], term, trunc)
 
     def sample(self) -> Batch:
         """One minibatch per seed, stacked: every field ``(K, B, ...)`` on the device.
@@ -503,10 +471,6 @@ class SeedReplay:
         return Batch(
             **{name: self._host[name].to(self.device, non_blocking=True) for name in FIELDS}
         )
-
-
-def _torch_dtype(dtype: Any) -> torch.dtype:
-    return torch.from_numpy(np.zeros(0, dtype)).dtype
 
 
 __all__ = ["Batch", "FrameReplayBuffer", "NStepWriter", "ReplayBuffer", "SeedReplay", "sample"]

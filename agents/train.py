@@ -4,36 +4,25 @@
 
 With no flags: PSADPG on Acrobot-v1 with the paper's settings for 200000 steps,
 into ``runs/psadpg-Acrobot-v1-seed0`` (``metrics.csv``, ``summary.json``,
-``checkpoint.pt`` and, with matplotlib, ``learning_curve.png``). Every
-hyperparameter of :mod:`agents.config` is a flag (``--lr``, ``--critic``,
-``--n-step``, ...). On Atari ids the Atari defaults of
-:func:`agents.config.atari_overrides` apply unless a flag sets the value; on
-MinAtar ids (``MinAtar/Breakout-v1``, ...) MinAtar's own DQN settings,
-:func:`agents.config.minatar_overrides`.
+``checkpoint.pt`` and, with matplotlib, ``learning_curve.png``). Every field of
+:mod:`agents.config` is a flag (``--lr``, ``--n-step``, ...); on Atari and
+MinAtar ids their own defaults apply unless a flag sets the value.
 
-``--seeds 0 1 2 3 4`` trains five independent agents in one process, batched
-(see :mod:`agents.loop`), into one ordinary run directory per seed (every
-seed in ``[0, 2**32)``, none twice):
-``runs/ALGO-ENV-seedS`` by default, ``DIR/ALGO-ENV-seedS`` with ``--out DIR``
-(with ``--seed``, ``--out DIR`` is the run directory itself; an empty
-``--out`` is refused, since ``--overwrite`` would clear the current directory:
-say ``--out .`` to mean it). The learning curve of the seeds together goes to
-``runs/ALGO-ENV.png`` (``DIR/...``) where matplotlib is installed and an
-episode has finished; the path is printed only when the file was written.
-``--tensorboard DIR`` also logs to TensorBoard, into ``DIR/<run name>``; it is
-refused before any run directory is touched if TensorBoard is not installed or
-``DIR`` cannot be created.
+``--seeds 0 1 2 3 4`` trains five agents in one process, batched (see
+:mod:`agents.loop`), into ``runs/ALGO-ENV-seedS`` each (``DIR/ALGO-ENV-seedS``
+with ``--out DIR``; with ``--seed``, ``--out DIR`` is the run directory itself;
+an empty ``--out`` is refused: say ``--out .``). The seeds' learning curve
+together goes to ``runs/ALGO-ENV.png`` where matplotlib is installed.
+``--tensorboard DIR`` also logs to ``DIR/<run name>``; it is refused before any
+run directory is touched if TensorBoard is missing or ``DIR`` cannot be created.
 
-``--resume`` continues the runs where their checkpoints left them, with the
-checkpoints' settings (it takes ``--env``, ``--seed(s)`` and ``--out`` to find
-them, and ``--total-steps`` to extend them, e.g. a finished 50000-step run to
-500000); ``--overwrite`` replaces a run already in the directory (a run killed
-before its first checkpoint cannot be resumed).
+``--resume`` continues the runs with their checkpoints' settings (``--env``,
+``--seed(s)`` and ``--out`` find them, ``--total-steps`` extends them);
+``--overwrite`` replaces a run already in the directory.
 
 Exit status: 0 done, 2 bad input (one line on stderr, nothing created or
-overwritten), 130/143 interrupted by SIGINT/SIGTERM (checkpoint saved;
-continue with ``--resume``; a Ctrl-C before training starts, while the env
-or the agent is being built, also ends with one line and 130).
+overwritten), 130/143 interrupted by SIGINT/SIGTERM (checkpoint saved; a
+Ctrl-C before training starts also ends with one line and 130).
 """
 
 from __future__ import annotations
@@ -217,10 +206,8 @@ def _stat(path: Path) -> os.stat_result | None:
 def _uncreatable(path: Path) -> str | None:
     """Why the directory ``path`` could not be created and written to, or None; creates nothing.
 
-    For a directory that a run makes only once it has claimed (and perhaps
-    cleared) its run directories, so it must be checked before. Each name to be
-    created is held to its file system's ``NAME_MAX``: below a directory that
-    does not exist yet, ``stat`` says only "no such file".
+    Each name to be created is held to its file system's ``NAME_MAX`` (below a
+    directory that does not exist yet, ``stat`` says only "no such file").
     """
     missing, where = [], path.absolute()
     try:
@@ -238,10 +225,7 @@ def _uncreatable(path: Path) -> str | None:
 
 
 def check_tensorboard(path: Path) -> None:
-    """Refuse ``--tensorboard DIR`` before any run directory is claimed (or cleared).
-
-    TensorBoard must be installed, and ``DIR`` must be a directory that can be
-    created and written to; the runs create ``DIR/<run name>`` as they start.
+    """Refuse ``--tensorboard DIR`` (no TensorBoard, ``DIR`` not creatable) before any run starts.
 
     Raises:
         ConfigError: one line naming what is wrong.
