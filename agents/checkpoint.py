@@ -63,9 +63,8 @@ def versions() -> dict[str, str]:
     """Versions of the packages a result depends on (those installed).
 
     A module's own ``__version__`` where it is already imported (the code that
-    ran, an editable checkout included), else its installed distribution's
-    (MinAtar has no ``__version__``). Nothing is imported here: importing
-    MinAtar alone takes seconds (it pulls in seaborn and pandas).
+    ran), else its installed distribution's. Nothing is imported here: importing
+    MinAtar alone takes seconds.
 
     Example:
         >>> {"python", "torch", "numpy", "gymnasium"} <= set(versions())
@@ -84,7 +83,7 @@ def versions() -> dict[str, str]:
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` so that a reader sees the old file or the new one, never half.
 
-    The data and the rename are both fsynced, so what was written survives a power cut too.
+    The data and the rename are both fsynced (it survives a power cut too).
 
     Example:
         >>> import tempfile
@@ -244,16 +243,13 @@ def seed_checkpoint(
 def save_batch(outs: Sequence[Path], blob: Callable[[int], bytes]) -> None:
     """Save a checkpoint into each run directory of ``outs``, seed ``k``'s bytes ``blob(k)``.
 
-    They are made one at a time (so one is in memory at once) and all commit together.
+    They are made one at a time (so one is in memory at once) and all commit
+    together (see the module docstring).
 
     Raises:
-        CheckpointError: one of the files cannot be written (a full disk, no
-            permission: the message names the file and the reason). Before the
-            commit point, every seed keeps its last checkpoint; after it, the
-            next :func:`load_batch` completes the commit.
+        CheckpointError: one of the files cannot be written; the message names
+            it and the reason.
     """
-    # Two phases, one extra name: new files beside the old ones need no copy of the old (a
-    # backup per seed would), and their complete set marks the commit point no crash can blur.
     try:
         for k, out in enumerate(outs):
             atomic_write_bytes(out / PENDING, blob(k))
@@ -341,9 +337,8 @@ def restore(
 ) -> tuple[LoopState, SyncVectorEnv, np.ndarray]:
     """Put a batch's checkpoints back into its agent, replay and envs: (state, envs, obs).
 
-    Envs saved without their state (Atari's emulators cannot be pickled)
-    start new episodes, seeded from the step, and their unfinished episodes
-    are dropped from the replay (no row is written for them).
+    Envs saved without their state (Atari's) start new episodes, seeded from
+    the step, and their unfinished episodes are dropped from the replay.
 
     Raises:
         CheckpointError: a checkpoint does not fit the agent built from its config.

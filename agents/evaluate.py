@@ -1,23 +1,18 @@
 """``saei-eval DIR [--episodes N] [--mode greedy|sample] [--seed S] [--max-steps T]``
 
-Loads ``DIR/checkpoint.pt`` (onto the CPU, whatever device trained it) and
-runs the policy without exploration, acting exactly as in training: PSADPG
-emits mu(s) into the same ``saei.SurrogateProbabilityEnv`` it trained
-through, with ``sampling=MODE`` (``greedy``: argmax of mu(s); ``sample``:
-a ~ mu(s)), so the env's action mask is honoured as it was in training; DQN
-acts on the task env, ``greedy`` argmax q(s) and ``sample`` epsilon-greedy
-with the final training epsilon. Every episode is cut at ``--max-steps``
-agent steps (default 27000, ALE's 108000-frame cap at frame skip 4): envs
-without a time limit of their own, such as MinAtar's, never end for a policy
-that stalls. Prints mean and std of the episode returns (true scores on
-Atari) and how many episodes were cut, then writes them to
-``DIR/eval_MODE.json``.
+Loads ``DIR/checkpoint.pt`` (onto the CPU) and runs the policy without
+exploration, acting as in training: PSADPG emits mu(s) into the same
+``saei.SurrogateProbabilityEnv`` with ``sampling=MODE`` (``greedy``: argmax of
+mu(s); ``sample``: a ~ mu(s)); DQN acts on the task env, ``greedy`` argmax q(s)
+and ``sample`` epsilon-greedy with the final training epsilon. Episodes are cut
+at ``--max-steps`` (default 27000, ALE's 108000-frame cap at frame skip 4), as
+envs without a time limit (MinAtar's) never end for a policy that stalls.
+Prints mean and std of the returns and how many episodes were cut, then
+writes them to ``DIR/eval_MODE.json``.
 
 Exit status: 0 done; 2 bad input or a result that could not be written (one
-line on stderr; the result is printed first). Bad input includes a path the
-OS refuses (a name too long, say), a ``checkpoint.pt`` that is a directory, a
-checkpoint whose weights do not fit its own config, and a batch's parent
-directory (the message names the seed directories to pass instead).
+line on stderr; the result is printed first). For a batch's parent directory
+the message names the seed directories to pass instead.
 """
 
 from __future__ import annotations
@@ -48,8 +43,7 @@ EVAL_SEED_OFFSET = 10_000
 def default_seed(training_seed: int, episodes: int) -> int:
     """The evaluation seed of a run trained with ``training_seed``: that seed + 10000, wrapped.
 
-    Wrapped so that every episode's reset seed (``seed + k``, ``k < episodes``)
-    stays a seed (below ``2**32``; MinAtar's NumPy ``RandomState`` takes no larger).
+    Wrapped so that every episode's reset seed (``seed + k``) stays below ``2**32``.
 
     Example:
         >>> default_seed(3, 100), default_seed(2**32 - 1, 2)
@@ -67,13 +61,7 @@ def _seed_dirs(parent: Path) -> list[str]:
 
 
 def _checkpoint_path(run_dir: Path) -> Path:
-    """``run_dir/checkpoint.pt``, after checking it is a file that the OS lets us reach.
-
-    Raises:
-        CheckpointError: one line: no checkpoint there (naming the seed
-            directories of a batch's parent directory), a path the OS refuses
-            (a name too long, say), or a directory where the file should be.
-    """
+    """``run_dir/checkpoint.pt``, after checking it is a file the OS lets us reach."""
     path = run_dir / "checkpoint.pt"
     try:
         mode = path.stat().st_mode
@@ -93,10 +81,7 @@ def _checkpoint_path(run_dir: Path) -> Path:
 
 
 def _state_dict_problem(exc: BaseException) -> str:
-    """The first problem of a failed ``load_state_dict``, on one line.
-
-    PyTorch lists every mismatch on a line of its own after a header line.
-    """
+    """The first problem of a failed ``load_state_dict`` (PyTorch lists one a line), on one line."""
     lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
     if not lines:
         return type(exc).__name__
@@ -114,17 +99,11 @@ def evaluate(
     """Evaluate the checkpoint in ``run_dir``; returns mean, std and the returns.
 
     Args:
-        run_dir: a run directory with ``checkpoint.pt``.
-        episodes: number of evaluation episodes.
         mode: ``greedy`` or ``sample``.
-        seed: episode k starts at ``env.reset(seed=seed + k)``
-            (:func:`saei.evaluation.run_episodes`, so each episode is
-            reproducible on its own; before, one reset seeded the whole
-            stream), and ``seed`` also seeds the policy's sampling; at most
-            ``2**32 - episodes``; default: :func:`default_seed`, the training
-            seed + 10000.
-        max_steps: episodes are cut after this many steps; ``cut_episodes``
-            counts them.
+        seed: episode k starts at ``env.reset(seed=seed + k)``, and ``seed`` also
+            seeds the policy's sampling; at most ``2**32 - episodes``; default:
+            :func:`default_seed`, the training seed + 10000.
+        max_steps: episodes are cut after this many steps; ``cut_episodes`` counts them.
 
     Raises:
         CheckpointError: no readable checkpoint, or one whose contents do not fit.

@@ -52,7 +52,6 @@ class MetricsLog:
     """``metrics.csv`` of one run directory, plus TensorBoard scalars if asked for.
 
     Args:
-        path: the csv file.
         resume_bytes: ``None`` starts the file (header row); otherwise the file
             is truncated to this length and appended to.
         tensorboard_dir: where to write TensorBoard events (``None``: nowhere).
@@ -176,16 +175,14 @@ def _no_metrics(run_dir: Path) -> str:
 def read_curve(run_dir: str | Path) -> Curve:
     """Read the ``metrics.csv`` of the run directory ``run_dir``.
 
-    A last row cut short (the file does not end with a newline) is skipped, and
-    an empty file is a run with no episode yet. The file must have ``step`` and
-    ``return`` columns; every other column is read too, by name.
+    A last row cut short (no final newline) is skipped, and an empty file is a
+    run with no episode yet. ``step`` and ``return`` columns are required; every
+    other column is read too, by name.
 
     Raises:
-        MetricsError: (a ValueError) no such directory, no ``metrics.csv`` in
-            it (a batch's parent directory: the message names the runs inside),
-            an unreadable file, or a damaged one: a row with the wrong number of
-            fields, a cell that is not a number, or steps going backwards (two
-            runs writing into one file). The message names the file and line.
+        MetricsError: (a ValueError) no such directory or file (for a batch's
+            parent directory the message names the runs inside), or a damaged
+            file: the message names the file and line.
 
     Example:
         >>> import tempfile

@@ -6,20 +6,15 @@ paper's Figures 3 and 4; PSADPG's entropy diagnostics the same way; empty
 cells are left out), read by :func:`agents.metrics.read_curve`.
 
 Runs are grouped by algorithm variant and env id, as ``summary.json`` says. A
-run without one yet (still training, or killed) is known by its folder name
-(:data:`agents.config.RUN_NAME`) and joins the one group of its algorithm and
-env, if there is exactly one; else it stands alone. A group of several runs
-is drawn as their mean on a grid of 200 steps that every run reached, with a
-band across them: min-max, mean +-1 std, or none. A batch's parent directory
-is refused, naming the run directories inside to pass instead (a figure of
-whatever a folder holds would mix unrelated runs without saying so).
+run without one yet is known by its folder name (:data:`agents.config.RUN_NAME`)
+and joins the one group of its algorithm and env, if there is exactly one. A
+group of several runs is drawn as their mean on a grid of 200 steps that every
+run reached, with a band across them: min-max, mean +-1 std, or none. A batch's
+parent directory is refused, naming the run directories inside to pass instead.
 
 ``--out`` (default ``learning_curves.png``): an existing directory gets
-``learning_curves.png`` inside; a name without a suffix gets ``.png``. The
-figure is written under a temporary name and renamed, so a failure leaves
-nothing. Bad input (a missing or damaged run, an unknown column, an output
-path that cannot be written, a name too long for the OS, an unknown flag):
-one line ``saei-plot: error: ...`` on stderr, exit status 2, nothing created.
+``learning_curves.png`` inside; a name without a suffix gets ``.png``. Bad
+input: one line ``saei-plot: error: ...`` on stderr, exit status 2, nothing created.
 
 Example:
     >>> import tempfile
@@ -252,14 +247,12 @@ def plot_runs(
     Args:
         run_dirs: run directories (one given twice is drawn once).
         out: the figure, as ``--out`` (see :func:`resolve_out`).
-        title: the figure's title.
         band: ``minmax``, ``std`` or ``none``: the band across a group's runs.
         metric: the column of ``metrics.csv`` whose running mean is drawn.
         note: called with each note (a run left out, a row skipped, ...).
 
     Raises:
-        PlotError: (a ValueError) bad runs, no episode in any, an unknown
-            ``metric`` or band, or an unwritable ``out``; nothing is written then.
+        PlotError: (a ValueError) bad input; nothing is written then.
 
     Example:
         >>> import tempfile

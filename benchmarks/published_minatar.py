@@ -104,18 +104,15 @@ def read_curve(
     Args:
         rgb: ``(height, width, 3)`` pixels holding one axes frame with its
             left and bottom tick marks.
-        y_ticks: the y tick labels, bottom to top.
+        y_ticks: the y tick labels, bottom to top (``x_ticks``: left to right).
         frames: where to read the curve, in x-axis units.
-        colour: the curve's RGB colour.
-        x_ticks: the x tick labels, left to right.
 
     Returns:
-        One value per frame count; ``None`` where no pixel of the colour is
-        in that column (another curve lies on top).
+        One value per frame count; ``None`` where another curve lies on top.
 
     Raises:
-        ValueError: if the number of tick marks found differs from the labels,
-            or a frame count lies outside the x axis.
+        ValueError: the tick marks found differ from the labels, or a frame
+            count lies outside the x axis.
 
     Example:
         >>> rgb = np.full((60, 80, 3), 255, np.uint8)

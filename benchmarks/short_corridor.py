@@ -29,6 +29,10 @@ from saei.envs.short_corridor import OPTIMAL_P_RIGHT, OPTIMAL_VALUE, short_corri
 
 EPS = 0.1
 SLOW = 5e-6  # actor learning rate that lets p settle (see PSADPGConfig.actor_lr)
+#: Every variant's settings: the corridor, constant epsilon, a checkpoint at the end only.
+CORRIDOR = dict(
+    env_id="saei/ShortCorridor-v0", eps_start=EPS, eps_end=EPS, eps_steps=0, checkpoint_every=0
+)
 TUNED = {"buffer_size": 2000, "batch_size": 128, "actor_lr": SLOW}
 VARIANTS: dict[str, tuple[str, dict[str, object]]] = {
     "PSADPG Monte-Carlo (n_step 1000), replay 2000, batch 128, actor lr 5e-6": (
@@ -87,17 +91,7 @@ def main() -> None:
             for seed in args.seeds:
                 tag = f"v{index}_{steps}_seed{seed}"
                 out = args.out / tag
-                cfg = make_config(
-                    algo,
-                    env_id="saei/ShortCorridor-v0",
-                    total_steps=steps,
-                    seed=seed,
-                    eps_start=EPS,
-                    eps_end=EPS,
-                    eps_steps=0,
-                    checkpoint_every=0,
-                    **kw,
-                )
+                cfg = make_config(algo, **CORRIDOR, total_steps=steps, seed=seed, **kw)
                 t = time.time()
                 if (out / "checkpoint.pt").exists():
                     trainer = Trainer(algo, None, out, resume=True, progress=False)
