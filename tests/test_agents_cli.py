@@ -55,7 +55,9 @@ def test_same_seed_gives_identical_metrics(reference, tmp_path, algo):
     _run(algo, tmp_path / "again")
     assert _rows(tmp_path / "again") == _rows(ref)
     rows = _rows(ref)
-    assert rows[0] == "step,episode,return,length,mean_return_100,epsilon,loss,actor_loss"
+    header = "step,episode,return,length,mean_return_100,epsilon,loss,actor_loss"
+    extra = ",policy_entropy,near_greedy_frac" if algo == "psadpg" else ""
+    assert rows[0] == header + extra
     assert len(rows) > 10
     assert summary["total_steps"] == 1500 and summary["complete"]
     _run(algo, tmp_path / "other", seed=1)
