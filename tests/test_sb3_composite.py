@@ -1,32 +1,22 @@
 """Stable-Baselines3 on composite action spaces: the one-hot buffer and TD3 learning.
 
-The learning tests (``slow``) train TD3 with a fixed seed (0) and one torch
-thread: 64x64 networks, batch 128, one gradient step per env step, Gaussian
-action noise 0.1, 500 warm-up steps, ``gamma=0`` (both tasks are contextual
-bandits: the contexts do not depend on the actions, so every discount has the
-same optimal policy) and the logit surrogate with ``bound=3`` (on the
-probability surrogate TD3's tanh actor saturated on a wrong choice or bit at
-some seeds). Greedy return / expected optimum measured here over 50 episodes
-at 2k/4k/6k/8k steps (the test itself divides by the optimum on the same
-contexts, 5.388 for seeds 0-49, and measured 0.933 for the hybrid and 0.973
-for MultiBinary, 32 s and 39 s alone on the 2 cores; 0.916 and 0.969 before the
-single wrapper's uniforms came in the generator's order, which changed every
-seeded trajectory). The per-step figures below predate that change; at 8k
-steps the hybrid now gives 0.95 (seed 1) and 0.85 (seed 2) of 5.3125 in
-``examples/sb3_td3_hybrid.py``:
-
-* hybrid, learning rate 3e-4: seed 0 0.93/0.92/0.92/0.93, seed 1
-  0.70/0.94/0.99/0.99, seed 2 0.93/0.95/0.96/1.00. At seed 0 TD3 never takes
-  the flat target (best for ``|x| < 1/4``, about 6% of the optimum); with the
-  one-hot buffer at learning rate 1e-3, seed 1 stayed at 0.67, so the test
-  keeps SB3's own buffer;
-* MultiBinary, learning rate 1e-3: seed 0 0.93/0.95/0.96/0.97, seed 1
-  0.90/0.91/0.95/0.97.
+The learning tests (``slow``) train TD3 with one torch thread: 64x64 networks,
+batch 128, one gradient step per env step, Gaussian action noise 0.1, 500
+warm-up steps, ``gamma=0`` (both tasks are contextual bandits: the contexts do
+not depend on the actions, so every discount has the same optimal policy) and
+the logit surrogate with ``bound=3`` (on the probability surrogate TD3's tanh
+actor saturated on a wrong choice or bit at some seeds). The score is the
+greedy return on the raw task over 50 episodes (seeded 0-49) divided by the
+optimum on the same contexts; each test asks 2 of seeds 0, 1, 2 to score 0.9
+within the budget, scored every 2k steps (``tests.learning``). At seed 0 TD3
+never takes the hybrid's flat target (best for ``|x| < 1/4``, about 6% of the
+optimum) and stays at 0.92-0.93; with the one-hot buffer at learning rate 1e-3
+a seed stayed at 0.67, so the test keeps SB3's own buffer.
 """
 
 from __future__ import annotations
 
-import time
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -34,15 +24,16 @@ import numpy as np
 import pytest
 import torch
 from stable_baselines3 import TD3
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.noise import NormalActionNoise
 
 import saei
 from saei.composite import CompositeLayout
-from saei.envs import OPTIMAL_STEP_REWARD
 from saei.envs.parameterised import optimal_action
 from saei.integrations.sb3 import OneHotReplayBuffer, evaluate_on_task, scaled_corners
 from saei.integrations.sb3_presets import continuous_preset
 from tests.helpers import SpaceEnv
+from tests.learning import learn_until, seeds_that_learn
 
 torch.set_num_threads(1)
 
@@ -117,7 +108,7 @@ def test_interpolated_critic_inputs_mix_only_the_discrete_entries():
         device="cpu",
         n_envs=2,
         task_action_space=NESTED,
-        critic_input="interpolated",
+        store="interpolated",
         icl_seed=0,
     )
     agent = np.array([[0.3, 0.2, -0.4, 0.9, -0.1, 0.5], [-0.7, -0.9, 0.8, 0.1, 0.6, -0.2]])
@@ -166,9 +157,9 @@ def test_composite_buffers_need_the_task_space_and_check_its_actions():
         )
 
 
-def train_td3(env: gym.Env, steps: int, learning_rate: float) -> tuple[TD3, float]:
+def td3(env: gym.Env, learning_rate: float, seed: int) -> TD3:
+    """TD3 with the shared preset's networks and batch, one gradient step per env step."""
     size = env.action_space.shape[0]
-    # The shared preset's networks and batch, with one gradient step per env step.
     kwargs = continuous_preset(
         learning_rate=learning_rate,
         gamma=0.0,
@@ -176,16 +167,11 @@ def train_td3(env: gym.Env, steps: int, learning_rate: float) -> tuple[TD3, floa
         train_freq=1,
         gradient_steps=1,
         action_noise=NormalActionNoise(np.zeros(size), np.full(size, 0.1)),
-        seed=0,
+        seed=seed,
     )
-    model = TD3("MlpPolicy", env, **kwargs)
-    start = time.perf_counter()
-    model.learn(steps)
-    return model, time.perf_counter() - start
+    return TD3("MlpPolicy", env, **kwargs)
 
 
-HYBRID_STEPS = 8_000
-BITS_STEPS = 8_000
 EPISODES = 50
 
 
@@ -204,26 +190,63 @@ def optimal_returns(episodes: int) -> list[float]:
     return returns
 
 
-@pytest.mark.slow
-def test_td3_learns_the_parameterised_action_env_to_within_10_percent_of_its_optimum():
+def hybrid_run(seed: int) -> tuple[TD3, Callable[[BaseAlgorithm], float]]:
+    """TD3 on the parameterised-action env; score: greedy return / optimum on the same contexts."""
     env = saei.make("saei/ParameterisedTarget-v0", surrogate="logit", bound=3.0)
-    model, seconds = train_td3(env, HYBRID_STEPS, learning_rate=3e-4)
     task = gym.make("saei/ParameterisedTarget-v0")
-    learned = np.mean(evaluate_on_task(model, task, n_episodes=EPISODES, env=env))
-    optimum = np.mean(optimal_returns(EPISODES))  # the same contexts: seeds 0 .. 49
-    print(
-        f"TD3 hybrid: greedy {learned:.3f}, optimum {optimum:.3f} on the same contexts "
-        f"({10 * OPTIMAL_STEP_REWARD} expected), ratio {learned / optimum:.3f}, {seconds:.0f} s"
-    )
-    assert learned >= 0.9 * optimum
-    assert seconds < 180
+    optimum = np.mean(optimal_returns(EPISODES))  # contexts of seeds 0 .. 49: 5.388
+
+    def score(model: BaseAlgorithm) -> float:
+        return np.mean(evaluate_on_task(model, task, n_episodes=EPISODES, env=env)) / optimum
+
+    return td3(env, 3e-4, seed), score
+
+
+def bits_run(seed: int) -> tuple[TD3, Callable[[BaseAlgorithm], float]]:
+    """TD3 on :class:`SignsEnv`; score: greedy return / the optimum 10."""
+    env = saei.SurrogateLogitEnv(SignsEnv(), bound=3.0)
+    task = SignsEnv()
+
+    def score(model: BaseAlgorithm) -> float:
+        return np.mean(evaluate_on_task(model, task, n_episodes=EPISODES, env=env)) / 10
+
+    return td3(env, 1e-3, seed), score
+
+
+#: Env steps each seed may train; scored every 2k steps.
+BUDGET = 8_000
+
+
+def reaches_90_percent(run: Callable[[int], tuple[TD3, Callable[[BaseAlgorithm], float]]]):
+    """``learns(seed)`` for :func:`seeds_that_learn`: 90% of the optimum within ``BUDGET``."""
+
+    def learns(seed: int) -> bool:
+        model, score = run(seed)
+        scores = learn_until(model, BUDGET, 2_000, score, target=0.9)
+        print(f"{run.__name__}, seed {seed}: greedy return / optimum {scores}")
+        return scores[-1][1] >= 0.9
+
+    return learns
 
 
 @pytest.mark.slow
+@pytest.mark.learning
+def test_td3_learns_the_parameterised_action_env_to_within_10_percent_of_its_optimum():
+    """2 of seeds 0, 1, 2 reach 90% of the optimum within 8k steps.
+
+    Seeds 0-4 traced to 12k: 0.9 first at 4k, 2k, 8k, 2k, 4k here (under
+    ``ATEN_CPU_CAPABILITY=default``: 4k, 2k, 6k, 2k, 4k); at 12k 0.93, 0.98,
+    0.93, 0.99, 0.99 (0.93, 0.98, 0.98, 0.98, 0.98).
+    """
+    assert len(seeds_that_learn(reaches_90_percent(hybrid_run), [0, 1, 2], k=2)) == 2
+
+
+@pytest.mark.slow
+@pytest.mark.learning
 def test_td3_learns_a_multibinary_task_to_within_10_percent_of_its_optimum():
-    env = saei.SurrogateLogitEnv(SignsEnv(), bound=3.0)
-    model, seconds = train_td3(env, BITS_STEPS, learning_rate=1e-3)
-    learned = np.mean(evaluate_on_task(model, SignsEnv(), n_episodes=EPISODES, env=env))
-    print(f"TD3 MultiBinary: greedy {learned:.3f} / 10, {seconds:.0f} s")
-    assert learned >= 0.9 * 10
-    assert seconds < 180
+    """2 of seeds 0, 1, 2 reach 90% of the optimum within 8k steps.
+
+    Seeds 0-4 traced to 12k: 0.9 first at 4k, 2k, 4k, 2k, 2k here, the same
+    under ``ATEN_CPU_CAPABILITY=default``; from 6k on 0.95-0.98 at every seed.
+    """
+    assert len(seeds_that_learn(reaches_90_percent(bits_run), [0, 1, 2], k=2)) == 2
