@@ -16,6 +16,7 @@ from stable_baselines3 import SAC, TD3  # noqa: E402
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor  # noqa: E402
 
 from saei.integrations.sb3 import OneHotReplayBuffer  # noqa: E402
+from saei.integrations.sb3_presets import continuous_preset  # noqa: E402
 
 SimplexBlocks = sb3.SimplexBlocks
 SimplexCritic = sb3.SimplexCritic
@@ -202,3 +203,53 @@ def test_bad_settings_are_refused_with_the_value():
     big = spaces.MultiDiscrete([20, 20, 20])
     with pytest.raises(ValueError, match=r"8000 joint discrete actions; SimplexCritic builds at"):
         policy_for(big)
+
+
+@pytest.mark.slow
+@pytest.mark.learning
+def test_td3_with_the_simplex_policy_learns_cartpole_from_one_hot_replay_on_2_of_3_seeds():
+    """TD3 + SimplexTD3Policy + OneHotReplayBuffer + SimplexFloorNoise on CartPole-v1.
+
+    Settings: ``continuous_preset`` with 1000 warm-up steps, eps 1 -> 0.05 over
+    5000 steps; scored (greedy, 10 episodes) every 2500 steps. Measured here
+    (12500 steps traced per seed), greedy means at 2500/5000/7500/10000/12500:
+
+    * own capability: seed 0 236, 243, 208, 198, 189; seed 1 347, 201, 391,
+      300, 193; seed 2 229, 323, 309, 295, 351;
+    * ``ATEN_CPU_CAPABILITY=default``: seed 0 237, 219, 234, 172, 156; seed 1
+      346, 233, 232, 500, 144; seed 2 230, 316, 217, 186, 196.
+
+    The test asks 2 of seeds 0, 1, 2 to reach 150 within 7500 steps: every
+    seed was at 229 or more at 2500 steps (margin 79), and never below 201
+    within 7500. SB3's own TD3 policy with the same buffer stays at 9.5 after
+    50000 steps (docs/third_party.md).
+    """
+    from tests.learning import learn_until, seeds_that_learn
+
+    th.set_num_threads(1)
+    greedy = saei.make("CartPole-v1", sampling="greedy")
+
+    def score(model) -> float:
+        returns = []
+        for k in range(10):
+            obs, _ = greedy.reset(seed=10_000 + k)
+            total, done = 0.0, False
+            while not done:
+                obs, reward, terminated, truncated, _ = greedy.step(model.predict(obs)[0])
+                total, done = total + float(reward), terminated or truncated
+            returns.append(total)
+        return float(np.mean(returns))
+
+    def learns(seed: int) -> bool:
+        env = saei.make("CartPole-v1")
+        noise = SimplexFloorNoise(env.action_space, 1.0, 0.05, 5000)
+        settings = continuous_preset(
+            seed=seed, learning_starts=1000, action_noise=noise,
+            replay_buffer_class=OneHotReplayBuffer,
+        )  # fmt: skip
+        model = TD3(SimplexTD3Policy, env, **settings)
+        scores = learn_until(model, 7500, 2500, score, target=150.0)
+        print(f"seed {seed}: {scores}")
+        return scores[-1][1] >= 150.0
+
+    assert len(seeds_that_learn(learns, [0, 1, 2], k=2)) == 2
