@@ -53,7 +53,7 @@ DEFAULT_NAME = "learning_curves.png"
 GRID_POINTS = 200
 WINDOW = 100
 #: Settings named in a run's label where they differ from the default (PSADPG's critic always).
-VARIANT_KEYS = ("store", "double", "dueling")
+VARIANT_KEYS = ("store", "twin_critics", "ent_coef", "target_entropy_ratio", "double", "dueling")
 
 
 class PlotError(ValueError):
