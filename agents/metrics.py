@@ -81,6 +81,8 @@ class MetricsLog:
             self._append(METRICS_FIELDS + extra_fields, mode="w")
         else:
             os.truncate(path, resume_bytes)
+            with open(path, newline="", encoding="utf-8") as f:  # a run keeps its own columns
+                self.extra_fields = tuple(next(csv.reader(f), [])[len(METRICS_FIELDS) :])
         self._tb: Any = None
         if tensorboard_dir is not None:
             from torch.utils.tensorboard import SummaryWriter

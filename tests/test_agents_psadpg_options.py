@@ -128,3 +128,23 @@ def test_bad_entropy_settings_are_one_line_and_build_nothing(tmp_path, capsys, f
     err = capsys.readouterr().err
     assert err.strip() == f"saei-train: error: {message}"
     assert not out.exists()
+
+
+def test_a_run_resumed_from_before_the_diagnostics_keeps_its_own_columns(tmp_path):
+    from agents.metrics import METRICS_FIELDS, MetricsLog, read_curve
+
+    path = tmp_path / "metrics.csv"
+    old = MetricsLog(path)  # a run started before the diagnostics columns existed
+    old.episode(10, 1, 1.0, 10, 1.0, 0.5, None, None)
+    resumed = MetricsLog(path, old.sync(), None, ("policy_entropy", "near_greedy_frac"))
+    assert resumed.extra_fields == ()
+    resumed.episode(20, 2, 2.0, 10, 1.5, 0.4, 0.1, 0.2, [])
+    assert read_curve(tmp_path).returns.tolist() == [1.0, 2.0]
+    fresh = MetricsLog(tmp_path / "new.csv", None, None, ("policy_entropy",))
+    fresh.episode(10, 1, 1.0, 10, 1.0, 0.5, None, None, [0.7])
+    again = MetricsLog(tmp_path / "new.csv", fresh.sync(), None, ("policy_entropy",))
+    assert again.extra_fields == ("policy_entropy",)
+    assert (tmp_path / "new.csv").read_text().splitlines()[0].split(",") == [
+        *METRICS_FIELDS,
+        "policy_entropy",
+    ]

@@ -188,6 +188,13 @@ def test_floor_noise_anneals_and_mixes_with_uniform_through_the_env():
     assert noise.eps == 0.0 and not noise().any()
 
 
+def test_floor_noise_needs_no_joint_table():
+    task = spaces.MultiDiscrete([10] * 4)  # 10000 joint actions: too many for SimplexCritic
+    box = saei.SurrogateProbabilityEnv(OneState(task)).action_space
+    noise = SimplexFloorNoise(box, 0.5, 0.5, task_action_space=task)
+    assert noise().shape == (40,)
+
+
 def test_bad_settings_are_refused_with_the_value():
     box = saei.make("CartPole-v1").action_space
     with pytest.raises(ValueError, match=r"ent_coef must be a finite number >= 0, received -1"):

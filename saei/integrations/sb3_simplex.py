@@ -159,7 +159,9 @@ class SimplexBlocks:
 
 
 def _blocks(
-    action_space: spaces.Space[Any], task_action_space: spaces.Space[Any] | None
+    action_space: spaces.Space[Any],
+    task_action_space: spaces.Space[Any] | None,
+    joint_table: bool = True,
 ) -> SimplexBlocks:
     if not (isinstance(action_space, spaces.Box) and len(action_space.shape) == 1):
         raise TypeError(f"simplex policies need a 1-D Box action space, received {action_space!r}")
@@ -178,7 +180,7 @@ def _blocks(
             "simplex policies need the Box(0, 1) action space of saei.SurrogateProbabilityEnv "
             f"on the sampled entries, received {action_space!r}"
         )
-    if blocks.joint_size > MAX_JOINT_ACTIONS:
+    if joint_table and blocks.joint_size > MAX_JOINT_ACTIONS:
         raise ValueError(
             f"{task_action_space!r} has {blocks.joint_size} joint discrete actions; "
             f"SimplexCritic builds at most {MAX_JOINT_ACTIONS}"
@@ -388,7 +390,7 @@ class SimplexFloorNoise(ActionNoise):
                 raise ValueError(f"{name} must be in [0, 1], received {eps!r}")
         if not (isinstance(steps, int) and steps >= 1):
             raise ValueError(f"steps must be a positive int, received {steps!r}")
-        self.blocks = _blocks(action_space, task_action_space)
+        self.blocks = _blocks(action_space, task_action_space, joint_table=False)
         self.eps_start, self.eps_end, self.steps = float(eps_start), float(eps_end), steps
         self.calls = 0
 
