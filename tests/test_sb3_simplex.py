@@ -188,6 +188,14 @@ def test_floor_noise_anneals_and_mixes_with_uniform_through_the_env():
     assert noise.eps == 0.0 and not noise().any()
 
 
+def test_the_policies_are_handed_on_by_the_integrations_one_import():
+    from saei.integrations import sb3 as integration
+
+    for name in ("SimplexTD3Policy", "SimplexSACPolicy", "SimplexCritic", "SimplexFloorNoise"):
+        assert getattr(integration, name) is getattr(sb3, name)
+        assert name in integration.__all__
+
+
 def test_floor_noise_needs_no_joint_table():
     task = spaces.MultiDiscrete([10] * 4)  # 10000 joint actions: too many for SimplexCritic
     box = saei.SurrogateProbabilityEnv(OneState(task)).action_space

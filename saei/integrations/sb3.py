@@ -12,9 +12,13 @@ the two pieces a user needs around them:
   instead of the agent's probability vector, the storage choice of PSADPG.
 * :func:`deploy` and :func:`evaluate_on_task`: a trained model as a
   :class:`saei.TaskPolicy` acting on the original discrete env.
+* :class:`SimplexTD3Policy`, :class:`SimplexSACPolicy` and
+  :class:`SimplexFloorNoise`: policies made for the simplex, with a critic
+  exact for the interface (:mod:`saei.integrations.sb3_simplex`).
 
-The buffers live in :mod:`saei.integrations.sb3_replay`; this module, the
-integration's one import, hands them on with the deployment functions.
+The buffers live in :mod:`saei.integrations.sb3_replay`, the policies in
+:mod:`saei.integrations.sb3_simplex`; this module, the integration's one
+import, hands them on with the deployment functions.
 
 Needs the ``sb3`` extra (``pip install saei[sb3]``); ``import saei`` never
 imports this module.
@@ -36,6 +40,12 @@ from saei.integrations.sb3_replay import (
     scaled_corners,
     scaled_one_hot,
 )
+from saei.integrations.sb3_simplex import (
+    SimplexCritic,
+    SimplexFloorNoise,
+    SimplexSACPolicy,
+    SimplexTD3Policy,
+)
 from saei.policy import TaskPolicy, resolve_sampling
 from saei.sampling import Sampling
 
@@ -43,6 +53,10 @@ __all__ = [
     "OneHotDictReplayBuffer",
     "OneHotNStepReplayBuffer",
     "OneHotReplayBuffer",
+    "SimplexCritic",
+    "SimplexFloorNoise",
+    "SimplexSACPolicy",
+    "SimplexTD3Policy",
     "deploy",
     "evaluate_on_task",
     "scaled_corners",
