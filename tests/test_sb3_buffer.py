@@ -309,24 +309,30 @@ def test_an_unknown_store_is_refused(kwargs, message):
             OneHotReplayBuffer(8, OBS_SPACE, gym.spaces.Box(0, 1, (2,)), **kwargs)
 
 
-def icl_model(seed):
+def icl_model(seed, icl_seed):
     return TD3(
         "MlpPolicy",
         saei.make("CartPole-v1"),
         replay_buffer_class=OneHotReplayBuffer,
-        replay_buffer_kwargs={"store": "interpolated"},  # icl_seed left to SB3's seed=
+        replay_buffer_kwargs={"store": "interpolated", "icl_seed": icl_seed},
         policy_kwargs=tiny(),
         seed=seed,
         device="cpu",
     )
 
 
-def test_sb3_seed_reproduces_the_icl_weights_when_icl_seed_is_none():
-    first = icl_inputs(fill(icl_model(seed=5).replay_buffer))
-    again = icl_inputs(fill(icl_model(seed=5).replay_buffer))
-    other = icl_inputs(fill(icl_model(seed=6).replay_buffer))
+def test_icl_seed_reproduces_the_icl_weights_inside_an_sb3_model():
+    first = icl_inputs(fill(icl_model(seed=5, icl_seed=5).replay_buffer))
+    again = icl_inputs(fill(icl_model(seed=5, icl_seed=5).replay_buffer))
+    other = icl_inputs(fill(icl_model(seed=5, icl_seed=6).replay_buffer))
     np.testing.assert_array_equal(first, again)
     assert not np.array_equal(first, other)
+
+
+def test_icl_without_icl_seed_is_refused_with_one_line():
+    message = "OneHotReplayBuffer: store='interpolated' needs icl_seed=INT"
+    with pytest.raises(TypeError, match=f"^{re.escape(message)}, the seed"):
+        OneHotReplayBuffer(8, OBS_SPACE, gym.spaces.Box(0, 1, (2,)), store="interpolated")
 
 
 N_STEP = {"n_steps": 2, "gamma": 0.9}

@@ -255,12 +255,13 @@ class OneHotReplayBuffer(_OneHotRelabelling):
         store: ``"onehot"`` (default) or ``"interpolated"`` (ICL, below): the
             name and values of PSADPG's ``store`` setting.
         critic_input: deprecated spelling of ``store`` (a ``DeprecationWarning``).
-        icl_seed: seeds the interpolation weights of ``"interpolated"``;
-            ``None`` draws it from NumPy's global stream, which SB3's ``seed=``
-            seeds, so a model built with ``seed=`` reproduces them.
+        icl_seed: seeds the interpolation weights of ``"interpolated"``
+            (required there: SB3 does not hand its ``seed=`` to a buffer, and
+            library code never draws from NumPy's global stream).
 
     Raises:
-        TypeError: ``action_space`` is not a 1-D ``Box``; or, in :meth:`add`,
+        TypeError: ``action_space`` is not a 1-D ``Box``; ``store="interpolated"``
+            without ``icl_seed``; or, in :meth:`add`,
             an info dict has no ``"task_action"`` (the env is not a surrogate env).
         ValueError: the task space does not match ``action_space``; ``store`` is
             not one of the two; or a task action is not in the task space.
@@ -307,7 +308,7 @@ class OneHotReplayBuffer(_OneHotRelabelling):
      * v0.1.0 - Composite task spaces: every discrete leaf relabelled, ``Box``
        entries kept as taken (also under ``store="interpolated"``)
      * v0.1.0 - ``critic_input=`` renamed ``store=``, PSADPG's name (``critic_input=`` is
-       deprecated); with ``icl_seed=None`` SB3's ``seed=`` reproduces the ICL weights
+       deprecated); ``store="interpolated"`` requires ``icl_seed``
     """
 
     stores = ("onehot", "interpolated")
@@ -325,11 +326,11 @@ class OneHotReplayBuffer(_OneHotRelabelling):
         self.agent_actions: NDArray[Any] | None = None
         if self.store == "interpolated":
             self.agent_actions = np.zeros_like(self.actions)
-            if icl_seed is None:
-                # SB3's seed= seeds the global NumPy stream (set_random_seed) before it
-                # builds the buffer, and samples its replay from that stream; drawing the
-                # ICL seed from it makes seed= reproduce the interpolation weights too.
-                icl_seed = int(np.random.randint(2**32, dtype=np.int64))  # noqa: NPY002
+            if icl_seed is None:  # SB3 passes no seed to its buffers
+                raise TypeError(
+                    f"{type(self).__name__}: store='interpolated' needs icl_seed=INT, the seed "
+                    "of the interpolation weights (pass the model's seed in replay_buffer_kwargs)"
+                )
             self.icl_rng = np.random.default_rng(icl_seed)
 
     def add(
