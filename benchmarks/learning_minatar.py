@@ -117,6 +117,18 @@ LEARNERS |= {
         SCREEN_GAMES,
         probe=True,
     ),
+    # The entropy bonus at the alpha PSADPG's auto rule reached on Breakout (0.12 to 0.18).
+    "sb3-td3-simplex-ent": Learner(
+        "SB3 TD3 + SimplexTD3Policy (floor noise, ent_coef 0.15)",
+        "sb3",
+        "TD3",
+        ("--policy", SIMPLEX + "SimplexTD3Policy", "--simplex-floor")
+        + ("--kwargs", '{"policy_kwargs": {"ent_coef": 0.15}}'),
+        3,
+        1000,
+        SCREEN_GAMES,
+        probe=True,
+    ),
     "sb3-sac-simplex": Learner(
         "SB3 SAC + SimplexSACPolicy",
         "sb3",

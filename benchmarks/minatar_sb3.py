@@ -5,7 +5,8 @@ MinAtar's torso, centered RMSProp, replay, batch, target copies, no gradient
 clipping, MinAtar's epsilon by frames); TD3, SAC, ... through
 ``saei.SurrogateProbabilityEnv`` with ``OneHotReplayBuffer`` and the same
 torso, optimiser, replay, batch, learning start and gamma, SB3's defaults
-otherwise. ``--policy MODULE:CLASS`` and ``--kwargs JSON`` make variants;
+otherwise. ``--policy MODULE:CLASS`` and ``--kwargs JSON`` make variants
+(its ``policy_kwargs`` are added to the torso's);
 ``--simplex-floor`` explores TD3 / DDPG with
 :class:`saei.integrations.sb3_simplex.SimplexFloorNoise` on MinAtar's epsilon
 schedule (1 to 0.1 over the first 100000 frames, as our learners' epsilon).
@@ -64,6 +65,17 @@ class MinAtarTorso(BaseFeaturesExtractor):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return torch.relu(self.conv(x.float())).flatten(1)
+
+
+def with_variant(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+    """``base`` constructor arguments updated by ``extra``, ``policy_kwargs`` merged key by key.
+
+    >>> with_variant({"gamma": 0.99, "policy_kwargs": {"net_arch": [128]}},
+    ...              {"gamma": 0.9, "policy_kwargs": {"ent_coef": 0.1}})
+    {'gamma': 0.9, 'policy_kwargs': {'net_arch': [128], 'ent_coef': 0.1}}
+    """
+    policy_kwargs = base.get("policy_kwargs", {}) | extra.get("policy_kwargs", {})
+    return base | extra | {"policy_kwargs": policy_kwargs}
 
 
 def settings(algo: str, seed: int) -> dict[str, Any]:
@@ -189,7 +201,7 @@ def train(args: argparse.Namespace) -> Any:
             o = minatar_overrides()
             schedule = o["eps_start"], o["eps_end"], o["eps_steps"]
             extra["action_noise"] = SimplexFloorNoise(env.action_space, *schedule)
-        model = cls(policy, env, **(settings(args.algo, args.seed) | extra))
+        model = cls(policy, env, **with_variant(settings(args.algo, args.seed), extra))
     if args.algo == "DQN":  # MinAtar's schedule by frames, whatever the stage
         model.exploration_schedule = functools.partial(epsilon_at, frames=args.total_steps)
     episodes = keep_rows_to(args.out / "metrics.csv", model.num_timesteps)
