@@ -24,9 +24,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 
+from agents.base import Agent
 from agents.checkpoint import CheckpointError, atomic_write_bytes, load_checkpoint
 from agents.config import RUN_NAME, SEED_BOUND, ConfigError
 from agents.envs import ActionSpaceError, EnvSpecError, ObservationSpaceError, make_task_env
@@ -89,6 +91,33 @@ def _state_dict_problem(exc: BaseException) -> str:
     return " ".join(lines[:2]) + more
 
 
+def load_run(run_dir: str | Path) -> tuple[Agent, dict[str, Any], gym.Env[Any, Any]]:
+    """The agent of ``run_dir``'s checkpoint (its networks, one seed), the checkpoint, the task env.
+
+    Raises:
+        CheckpointError: no readable checkpoint, or one whose contents do not fit.
+
+    Example:
+        >>> load_run("no/such/run")
+        Traceback (most recent call last):
+        ...
+        agents.checkpoint.CheckpointError: no checkpoint at no/such/run/checkpoint.pt
+    """
+    run_dir = Path(run_dir)
+    ckpt = load_checkpoint(_checkpoint_path(run_dir))
+    cfg = ckpt["config"]
+    torch.set_num_threads(cfg.torch_threads)
+    task_env = make_task_env(cfg.env_id)
+    agent = make_agent(ckpt["algo"], cfg, [cfg.seed], task_env)
+    try:
+        agent.load_state_dicts([ckpt["agent"]], optimizers=False)
+    except (KeyError, RuntimeError, ValueError, TypeError) as exc:
+        raise CheckpointError(
+            f"checkpoint {run_dir} does not fit its own config: {_state_dict_problem(exc)}"
+        ) from None
+    return agent, ckpt, task_env
+
+
 def evaluate(
     run_dir: str | Path,
     episodes: int = 100,
@@ -127,17 +156,8 @@ def evaluate(
     if max_steps < 1:
         raise ConfigError(f"max_steps must be >= 1, got {max_steps}")
     run_dir = Path(run_dir)
-    ckpt = load_checkpoint(_checkpoint_path(run_dir))
+    agent, ckpt, task_env = load_run(run_dir)
     cfg = ckpt["config"]
-    torch.set_num_threads(cfg.torch_threads)
-    task_env = make_task_env(cfg.env_id)
-    agent = make_agent(ckpt["algo"], cfg, [cfg.seed], task_env)
-    try:
-        agent.load_state_dicts([ckpt["agent"]], optimizers=False)
-    except (KeyError, RuntimeError, ValueError, TypeError) as exc:
-        raise CheckpointError(
-            f"checkpoint {run_dir} does not fit its own config: {_state_dict_problem(exc)}"
-        ) from None
     env = agent.wrap_env(task_env, sampling=mode)
     seed = default_seed(cfg.seed, episodes) if seed is None else seed
     policy = agent.eval_policy(mode, seed=seed)
