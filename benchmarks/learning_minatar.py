@@ -96,6 +96,11 @@ SCREENING = {
     "psadpg-exp-twin": ("PSADPG expected + twin", (*EXPECTED, "--twin-critics")),
     "psadpg-exp-ent0.3": ("PSADPG expected + alpha auto (0.3 log n)", (*EXPECTED, *_auto(0.3))),
     "psadpg-exp-ent0.6": ("PSADPG expected + alpha auto (0.6 log n)", (*EXPECTED, *_auto(0.6))),
+    # Twin critics against the overestimation benchmarks/critic_diagnosis.py measured
+    "psadpg-exp-ent0.6-twin": (
+        "PSADPG expected + alpha auto (0.6 log n) + twin",
+        (*EXPECTED, *_auto(0.6), "--twin-critics"),
+    ),
     "psadpg-icl-ent": (
         "PSADPG + ICL + alpha auto (0.89 log n)",
         ("--store", "interpolated", "--ent-coef", "auto"),
