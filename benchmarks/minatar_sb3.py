@@ -150,25 +150,50 @@ def resume(cls: Any, run: Path, env: gym.Env[Any, Any]) -> Any:
     return None
 
 
+#: metrics.csv's columns; a surrogate learner's runs add the two of PSADPG's diagnostics.
+COLUMNS = "step,episode,return,length"
+DIAGNOSTICS = ",policy_entropy,near_greedy_frac"
+
+
 class EpisodeLog(BaseCallback):
-    """Appends a ``metrics.csv`` row at each episode's end, from the info SB3's ``Monitor`` adds."""
+    """Appends a ``metrics.csv`` row at each episode's end, from the info SB3's ``Monitor`` adds.
+
+    Where the file's header has :data:`DIAGNOSTICS`, the row also gets the
+    episode's mean entropy (nats) of the probability vectors the surrogate env
+    sampled from (``info["action_probs"]``: the policy as it acted, noise
+    included) and the fraction of its steps whose largest probability exceeds
+    0.99, as PSADPG's runs report them.
+    """
 
     def __init__(self, path: Path, episodes: int) -> None:
         super().__init__()
         self.path, self.episodes = path, episodes
+        with open(path) as f:
+            self.diagnostics = f.readline().strip().endswith(DIAGNOSTICS)
+        self.steps: dict[int, list[tuple[float, bool]]] = {}  # env -> (entropy, near greedy)
 
     def _on_step(self) -> bool:
-        for info in self.locals["infos"]:
+        for i, info in enumerate(self.locals["infos"]):
+            if self.diagnostics:
+                p = np.asarray(info["action_probs"], dtype=np.float64)
+                h = -float(np.sum(p * np.log(np.where(p > 0, p, 1.0))))
+                self.steps.setdefault(i, []).append((h, bool(p.max() > 0.99)))
             if "episode" in info:
                 self.episodes += 1
                 ep = info["episode"]
+                row = f"{self.num_timesteps},{self.episodes},{ep['r']},{ep['l']}"
+                if self.diagnostics:
+                    h, greedy = np.mean(self.steps.pop(i), axis=0)
+                    row += f",{h},{greedy}"
                 with open(self.path, "a") as f:
-                    f.write(f"{self.num_timesteps},{self.episodes},{ep['r']},{ep['l']}\n")
+                    f.write(row + "\n")
         return True
 
 
-def keep_rows_to(path: Path, step: int) -> int:
+def keep_rows_to(path: Path, step: int, header: str = COLUMNS) -> int:
     """Drop the rows of ``metrics.csv`` after ``step`` (trained again); how many are left.
+
+    A new file gets ``header``; an existing one keeps its own.
 
     Example:
         >>> import tempfile
@@ -178,7 +203,7 @@ def keep_rows_to(path: Path, step: int) -> int:
         (1, 'step,episode,return,length\\n90,1,2.0,90\\n')
     """
     if not path.is_file():
-        path.write_text("step,episode,return,length\n")
+        path.write_text(header + "\n")
         return 0
     header, *rows = path.read_text().splitlines(keepends=True)
     kept = [row for row in rows if row.endswith("\n") and int(row.split(",")[0]) <= step]
@@ -204,7 +229,8 @@ def train(args: argparse.Namespace) -> Any:
         model = cls(policy, env, **with_variant(settings(args.algo, args.seed), extra))
     if args.algo == "DQN":  # MinAtar's schedule by frames, whatever the stage
         model.exploration_schedule = functools.partial(epsilon_at, frames=args.total_steps)
-    episodes = keep_rows_to(args.out / "metrics.csv", model.num_timesteps)
+    header = COLUMNS if args.algo == "DQN" else COLUMNS + DIAGNOSTICS
+    episodes = keep_rows_to(args.out / "metrics.csv", model.num_timesteps, header)
     if model.num_timesteps < args.total_steps:
         log = EpisodeLog(args.out / "metrics.csv", episodes)
         saves = PrunedCheckpoints(args.checkpoint_every, str(args.out), save_replay_buffer=True)

@@ -265,6 +265,11 @@ def test_an_sb3_surrogate_run_resumes_through_its_checkpoint_with_its_replay(tmp
     assert model.num_timesteps == 300 and model._n_updates == 200  # steps 101 to 300
     assert load_from_pkl(tmp_path / "rl_model_replay_buffer_300_steps.pkl").size() == 300
     assert (tmp_path / "metrics.csv").read_text().startswith(rows)
+    header, *episodes = (tmp_path / "metrics.csv").read_text().splitlines()
+    assert header == "step,episode,return,length,policy_entropy,near_greedy_frac"
+    for row in episodes:  # Breakout's 3 actions: entropy in [0, log 3]
+        h, greedy = map(float, row.split(",")[4:])
+        assert 0 <= h <= np.log(3) + 1e-9 and 0 <= greedy <= 1
     assert sorted(p.name for p in tmp_path.glob("rl_model*")) == [
         "rl_model_300_steps.zip",
         "rl_model_replay_buffer_300_steps.pkl",
@@ -272,3 +277,31 @@ def test_an_sb3_surrogate_run_resumes_through_its_checkpoint_with_its_replay(tmp
     for mode in ("greedy", "sample"):
         result = json.loads((tmp_path / f"eval_{mode}.json").read_text())
         assert (result["trained_steps"], result["episodes"], len(result["returns"])) == (300, 2, 2)
+
+
+def test_the_sb3_episode_log_reports_the_entropy_the_env_sampled_from(tmp_path):
+    sb3 = pytest.importorskip("benchmarks.minatar_sb3")
+    path = tmp_path / "metrics.csv"
+    sb3.keep_rows_to(path, 0, sb3.COLUMNS + sb3.DIAGNOSTICS)
+    log = sb3.EpisodeLog(path, episodes=0)
+    end = {"episode": {"r": 1.0, "l": 2}}
+    for info in [{"action_probs": [0.5, 0.5]}, {"action_probs": [1.0, 0.0]} | end]:
+        log.locals = {"infos": [info]}
+        log._on_step()
+    row = path.read_text().splitlines()[1].split(",")
+    assert float(row[4]) == pytest.approx(np.log(2) / 2) and float(row[5]) == 0.5
+
+
+def test_an_sb3_run_logged_before_the_diagnostics_keeps_its_four_columns(tmp_path):
+    sb3 = pytest.importorskip("benchmarks.minatar_sb3")
+    path = tmp_path / "metrics.csv"
+    path.write_text("step,episode,return,length\n90,1,2.0,90\n")
+    assert sb3.keep_rows_to(path, 100, sb3.COLUMNS + sb3.DIAGNOSTICS) == 1
+    log = sb3.EpisodeLog(path, episodes=1)
+    log.locals = {"infos": [{"action_probs": [1.0, 0.0], "episode": {"r": 3.0, "l": 5}}]}
+    log._on_step()
+    assert path.read_text().splitlines() == [
+        "step,episode,return,length",
+        "90,1,2.0,90",
+        "0,2,3.0,5",
+    ]
