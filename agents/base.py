@@ -2,7 +2,10 @@
 
 PSADPG and DQN share the loop, replay, networks and logging; they differ only
 in :meth:`Agent.act` (action selection), :meth:`Agent.stored_action` (what
-goes into the replay), :meth:`Agent.update` and :meth:`Agent.sync_target`.
+goes into the replay), :meth:`Agent.learn` and :meth:`Agent.sync_target`.
+:meth:`Agent.learn` is the whole update, written once as a function of the
+parameters, the optimiser state and the batch (``torch.func``, see
+:mod:`agents.descent`): eager as it stands, or one ``torch.compile`` graph.
 Everything an agent holds is per seed: parameters (the ensemble layers'
 slices), optimiser state (Adam is elementwise), the exploration generator.
 One seed is K = 1 through the same code.
@@ -18,7 +21,8 @@ import numpy as np
 import torch
 
 from agents.config import REGISTRY, RMSPROP_ALPHA, RMSPROP_CENTERED, RMSPROP_EPS, CommonConfig
-from agents.ensemble import clip_grad_norm_per_seed, seed_slice, stack_seeds, torch_generator
+from agents.descent import LossFn, OptimizerStep, descend, optimizer_step, prepare_state
+from agents.ensemble import seed_slice, stack_seeds, torch_generator
 
 
 def td_loss(q: torch.Tensor, target: torch.Tensor, huber: bool) -> torch.Tensor:
@@ -75,7 +79,11 @@ class Agent:
         self.modules: dict[str, torch.nn.Module] = {}
         self.optimizers: dict[str, torch.optim.Optimizer] = {}
         self.rngs = [np.random.default_rng([s, 1]) for s in self.seeds]
+        #: How :meth:`descend` applies a step (``--compile optimizer`` compiles it).
+        self.optimizer_step: OptimizerStep = optimizer_step
         self.build()
+        for opt in self.optimizers.values():
+            prepare_state(opt)
 
     def build(self) -> None:
         """Build the networks and optimisers (called once, at the end of ``__init__``)."""
@@ -104,22 +112,13 @@ class Agent:
         return torch.optim.Adam(module.parameters(), lr=rate, fused=True)
 
     def descend(
-        self, optimizer: torch.optim.Optimizer, module: torch.nn.Module, loss: torch.Tensor
-    ) -> None:
-        """One optimiser step of ``module``'s parameters on ``loss`` (summed over seeds).
+        self, optimizer: torch.optim.Optimizer, module: torch.nn.Module, loss_fn: LossFn
+    ) -> Any:
+        """One optimiser step of ``module`` on ``loss_fn`` (:func:`agents.descent.descend`).
 
-        Each seed's parameters only enter its own loss, so the sum's gradient
-        is each seed's own; clipping (``grad_clip``) is per seed. Gradients
-        are taken for ``module``'s parameters only, so a loss that runs
-        through another network (the actor's, through the critic) leaves that
-        network's gradients alone.
+        Clipped per seed at ``grad_clip``; returns ``loss_fn``'s second output.
         """
-        params = [p for p in module.parameters() if p.requires_grad]
-        for p, g in zip(params, torch.autograd.grad(loss, params), strict=True):
-            p.grad = g
-        if self.cfg.grad_clip > 0:
-            clip_grad_norm_per_seed(params, self.cfg.grad_clip)
-        optimizer.step()
+        return descend(optimizer, module, loss_fn, self.cfg.grad_clip, self.optimizer_step)
 
     def obs_tensor(self, obs: np.ndarray) -> torch.Tensor:
         """``(K, *obs_shape)`` observations as a ``(K, 1, *obs_shape)`` tensor on the device."""
@@ -147,7 +146,21 @@ class Agent:
         raise NotImplementedError
 
     def update(self, batch: Any) -> dict[str, torch.Tensor]:
-        """One gradient step per seed; returns per-seed losses ``(K,)`` by name."""
+        """One gradient step per seed; returns per-seed losses ``(K,)`` by name.
+
+        Draws :meth:`learn_inputs` (NumPy generators: outside any compiled
+        graph, in the same order in every mode), then runs :meth:`learn`.
+        """
+        inputs = self.learn_inputs(batch)
+        with torch.no_grad():  # torch.func takes the gradients; nothing else needs a graph
+            return self.learn(batch, *inputs)
+
+    def learn_inputs(self, batch: Any) -> tuple[torch.Tensor, ...]:
+        """The per-update random inputs of :meth:`learn` (none by default)."""
+        return ()
+
+    def learn(self, batch: Any, *inputs: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The update: forward, gradients, clipping, optimiser steps (one compiled graph)."""
         raise NotImplementedError
 
     def sync_target(self) -> None:
@@ -186,6 +199,7 @@ class Agent:
         if optimizers:
             for name, o in self.optimizers.items():
                 o.load_state_dict(stack_seeds([s["optimizers"][name] for s in states]))
+                prepare_state(o)  # a checkpoint from before the first update has none
             for rng, s in zip(self.rngs, states, strict=True):
                 rng.bit_generator.state = s["rng"]
 

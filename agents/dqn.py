@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from torch.func import functional_call
 
 from agents.base import Agent, td_loss
 from agents.config import DQNConfig
@@ -76,20 +77,23 @@ class DQN(Agent):
         """The action indices."""
         return task_actions - self.action_start
 
-    def update(self, batch: Batch) -> dict[str, torch.Tensor]:
+    def learn(self, batch: Batch, *inputs: torch.Tensor) -> dict[str, torch.Tensor]:
         """One TD step: y = r + gamma**k (1 - terminated) max_a q'(s', a) (or Double-DQN)."""
-        with torch.no_grad():
-            q_next_all = self.q_target(batch.next_obs)
-            if self.cfg.double:
-                best = self.q(batch.next_obs).argmax(-1, keepdim=True)
-                q_next = q_next_all.gather(-1, best).squeeze(-1)
-            else:
-                q_next = q_next_all.max(-1).values
-            target = batch.reward + batch.discount * (1.0 - batch.terminated) * q_next
-        q = self.q(batch.obs).gather(-1, batch.action.unsqueeze(-1)).squeeze(-1)
-        loss = td_loss(q, target, self.cfg.loss == "huber")
-        self.descend(self.opt, self.q, loss.sum())
-        return {"loss": loss.detach()}
+        q_next_all = self.q_target(batch.next_obs)
+        if self.cfg.double:
+            best = self.q(batch.next_obs).argmax(-1, keepdim=True)
+            q_next = q_next_all.gather(-1, best).squeeze(-1)
+        else:
+            q_next = q_next_all.max(-1).values
+        target = batch.reward + batch.discount * (1.0 - batch.terminated) * q_next
+        huber = self.cfg.loss == "huber"
+
+        def td(params: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+            q_all = functional_call(self.q, params, (batch.obs,))
+            loss = td_loss(q_all.gather(-1, batch.action.unsqueeze(-1)).squeeze(-1), target, huber)
+            return loss.sum(), loss
+
+        return {"loss": self.descend(self.opt, self.q, td)}
 
     def sync_target(self) -> None:
         """Hard (tau = 1) or soft target update."""

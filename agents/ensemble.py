@@ -16,7 +16,7 @@ of rank >= 1 in a module's or optimiser's state dict has the seed axis first
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -138,26 +138,23 @@ class EnsembleConvStack(nn.Module):
         return h.view(b, k, -1).transpose(0, 1)
 
 
-def clip_grad_norm_per_seed(params: Iterable[torch.Tensor], max_norm: float) -> torch.Tensor:
-    """Clip each seed's gradient norm to ``max_norm`` (as ``clip_grad_norm_`` does per network).
+def clip_grad_norm_per_seed(
+    grads: Sequence[torch.Tensor], max_norm: float
+) -> tuple[list[torch.Tensor], torch.Tensor]:
+    """Each seed's gradient clipped to norm ``max_norm`` (as ``clip_grad_norm_`` does per network).
 
     Returns:
-        The norms before clipping, shape ``(K,)``.
+        The clipped gradients (new tensors) and the norms before clipping, shape ``(K,)``.
 
     Example:
-        >>> p = nn.Parameter(torch.zeros(2, 3))
-        >>> p.grad = torch.tensor([[3.0, 4.0, 0.0], [0.3, 0.4, 0.0]])
-        >>> clip_grad_norm_per_seed([p], 1.0).tolist()
-        [5.0, 0.5]
-        >>> [round(x, 4) for x in p.grad.norm(dim=1).tolist()]
-        [1.0, 0.5]
+        >>> grads = [torch.tensor([[3.0, 4.0, 0.0], [0.3, 0.4, 0.0]])]
+        >>> clipped, norms = clip_grad_norm_per_seed(grads, 1.0)
+        >>> norms.tolist(), [round(x, 4) for x in clipped[0].norm(dim=1).tolist()]
+        ([5.0, 0.5], [1.0, 0.5])
     """
-    grads = [p.grad for p in params if p.grad is not None]
     norms = torch.stack([g.flatten(1).pow(2).sum(1) for g in grads]).sum(0).sqrt()
     scale = (max_norm / (norms + 1e-6)).clamp(max=1.0)
-    for g in grads:
-        g.mul_(scale.view(-1, *([1] * (g.dim() - 1))))
-    return norms
+    return [g * scale.view(-1, *([1] * (g.dim() - 1))) for g in grads], norms
 
 
 def seed_slice(state: Any, k: int) -> Any:

@@ -167,6 +167,12 @@ def check_memory(needed: int, what: str) -> None:
 def compiled_update(agent: Agent, mode: str) -> Callable[[Any], dict[str, torch.Tensor]]:
     """``agent.update``, with what ``mode`` (:data:`COMPILE_MODES`) names through ``torch.compile``.
 
+    ``update``: the whole of :meth:`~agents.base.Agent.learn` (forward,
+    gradients, per-seed clipping, every optimiser step) as one graph
+    (``fullgraph=True``); on CUDA with CUDA graphs (``mode="reduce-overhead"``,
+    untested here: no GPU was at hand). ``optimizer``: the optimiser steps
+    alone. ``none``: eager, the same functions uncompiled.
+
     Example:
         >>> from agents.config import make_config
         >>> agent = make_agent("dqn", make_config("dqn"), [0], make_task_env("CartPole-v1"))
@@ -174,9 +180,12 @@ def compiled_update(agent: Agent, mode: str) -> Callable[[Any], dict[str, torch.
         True
     """
     if mode == "optimizer":
-        for opt in agent.optimizers.values():
-            opt.step = torch.compile(opt.step)  # type: ignore[method-assign,assignment]
-    return torch.compile(agent.update) if mode == "update" else agent.update
+        agent.optimizer_step = torch.compile(agent.optimizer_step)
+    if mode == "update":
+        cuda = agent.device.type == "cuda"
+        learn = torch.compile(agent.learn, fullgraph=True, mode="reduce-overhead" if cuda else None)
+        agent.learn = learn  # type: ignore[method-assign]
+    return agent.update
 
 
 def progress_bar(desc: str, total: int, initial: int) -> Any:
@@ -208,8 +217,8 @@ class Trainer:
             only, removed once the env and agents are built).
         device: ``cpu``, ``cuda`` or ``auto``.
         compile: what goes through ``torch.compile`` (:data:`COMPILE_MODES`):
-            ``none``, ``optimizer`` (the optimiser steps: pays once the networks
-            are large, e.g. MinAtar's) or ``update`` (the whole update).
+            ``none``, ``optimizer`` (the optimiser steps) or ``update`` (the whole
+            update as one graph; see :func:`compiled_update`).
         tensorboard: a directory for TensorBoard logs (one sub-directory per seed).
         total_steps: on resume, a new ``total_steps``; ``None`` keeps the checkpoints' own.
 

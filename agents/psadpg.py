@@ -53,10 +53,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
+from torch.func import functional_call
 
 import saei
 from agents.base import Agent, td_loss
 from agents.config import PSADPGConfig
+from agents.descent import submodule_params
 from agents.networks import Actor, TwinCritic, make_critic, update_target
 from agents.replay import Batch
 from agents.schedules import epsilon_mix
@@ -218,39 +220,64 @@ class PSADPG(Agent):
         weight = torch.from_numpy(w).to(stored.device).view(k, b, 1)
         return torch.lerp(onehot, probs, weight)
 
-    def update(self, batch: Batch) -> dict[str, torch.Tensor]:
-        """Critic step on the TD target, a deterministic policy-gradient actor step, then alpha."""
+    def learn_inputs(self, batch: Batch) -> tuple[torch.Tensor, ...]:
+        """The critic's action input, :meth:`critic_input` (ICL's weights come from NumPy)."""
+        return (self.critic_input(batch.action),)
+
+    def learn(self, batch: Batch, *inputs: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Critic step on the TD target, a deterministic policy-gradient actor step, then alpha.
+
+        ``inputs`` is :meth:`learn_inputs`'s critic action input.
+        """
+        (critic_action,) = inputs
         twin, bonus = self.cfg.twin_critics, self.fixed_alpha != 0.0
-        alpha = self.alpha()
-        with torch.no_grad():
-            f_next = self.critic_target.encoder(batch.next_obs)
-            p_next = self.actor_target(f_next)
-            q_next = self.critic_target(f_next, p_next)
-            q_next = q_next.min(0).values if twin else q_next
-            if bonus:  # the soft value (see agents.config.PSADPGConfig)
-                q_next = q_next + alpha * entropy(p_next)
-            target = batch.reward + batch.discount * (1.0 - batch.terminated) * q_next
-        q = self.critic(self.critic.encoder(batch.obs), self.critic_input(batch.action))
         huber = self.cfg.loss == "huber"
-        loss = td_loss(q, target.expand_as(q), huber).sum(0) if twin else td_loss(q, target, huber)
-        self.descend(self.critic_opt, self.critic, loss.sum())
+        alpha = self.alpha()
+        f_next = self.critic_target.encoder(batch.next_obs)
+        p_next = self.actor_target(f_next)
+        q_next = self.critic_target(f_next, p_next)
+        q_next = q_next.min(0).values if twin else q_next
+        if bonus:  # the soft value (see agents.config.PSADPGConfig)
+            q_next = q_next + alpha * entropy(p_next)
+        target = batch.reward + batch.discount * (1.0 - batch.terminated) * q_next
+        critic, encoder = self.critic, self.critic.encoder
+
+        def td(params: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+            features = functional_call(
+                encoder, submodule_params(params, critic, encoder), batch.obs
+            )
+            q = functional_call(critic, params, (features, critic_action))
+            loss = (
+                td_loss(q, target.expand_as(q), huber).sum(0) if twin else td_loss(q, target, huber)
+            )
+            return loss.sum(), loss
+
+        loss = self.descend(self.critic_opt, critic, td)
 
         # grad_theta J = E[ dQ/dp |_{p = mu(s)} dmu/dtheta ]: the critic (its
-        # encoder included) is held fixed, only the actor's parameters move.
-        with torch.no_grad():
-            features = self.critic.encoder(batch.obs)
-        p = self.actor(features)
-        q_pi = self.critic(features, p)
-        actor_loss = -(q_pi[0] if twin else q_pi).mean(-1)
-        if bonus:
+        # encoder included, as just updated) is held fixed, only the actor moves.
+        features = encoder(batch.obs)
+
+        def policy(params: dict[str, torch.Tensor]) -> tuple[torch.Tensor, list[torch.Tensor]]:
+            p = functional_call(self.actor, params, features)
+            q_pi = critic(features, p)
+            actor_loss = -(q_pi[0] if twin else q_pi).mean(-1)
+            if not bonus:
+                return actor_loss.sum(), [actor_loss]
             h = entropy(p)
             actor_loss = actor_loss - (alpha * h).mean(-1)
-        self.descend(self.actor_opt, self.actor, actor_loss.sum())
-        out = {"loss": loss.detach(), "actor_loss": actor_loss.detach()}
+            return actor_loss.sum(), [actor_loss, h]
+
+        actor_loss, *h = self.descend(self.actor_opt, self.actor, policy)
+        out = {"loss": loss, "actor_loss": actor_loss}
         if self.fixed_alpha is None:  # SAC's rule: alpha falls while H(mu) is above the target
-            gap = h.detach().mean(-1, keepdim=True) - self.target_entropy
-            alpha_loss = (self.log_alpha.value * gap).sum()
-            self.descend(self.optimizers["alpha"], self.log_alpha, alpha_loss)
+            gap = h[0].mean(-1, keepdim=True) - self.target_entropy
+
+            def entropy_gap(params: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+                alpha_loss = (params["value"] * gap).sum()
+                return alpha_loss, alpha_loss
+
+            self.descend(self.optimizers["alpha"], self.log_alpha, entropy_gap)
             out["alpha"] = self.alpha().squeeze(-1)
         return out
 

@@ -11,18 +11,21 @@ For K seeds the rate is the aggregate: K x steps / wall time.
 
     python benchmarks/throughput.py --steps 10000 --repeats 3 --seeds 5 --max-seeds 20
 
-``--compile`` adds the batched runs with ``--compile update`` and
-``--compile optimizer`` (the compile time is part of their run). ``--atari``
-instead measures Amidar: the preprocessed env alone with random actions, each
-learner before learning starts (acting only) and with updates. ``--minatar``
-measures MinAtar Breakout training (its preset: 3x3x16 conv, 128 units,
-centered RMSProp, batch 32), K seeds batched, eager vs ``--compile optimizer``,
-learning from step 500 (``--compile`` and ``--max-seeds`` apply to Acrobot only).
+Each of our learners runs once per ``--compile`` mode (default ``none update``:
+eager and the one-graph update side by side). A run's rate includes its
+compile time, which is reported apart too (the first update's wall time), with
+the rate after it: what a run long enough to amortise the compile gets.
+``--atari`` instead measures Amidar: the preprocessed env alone with random
+actions, each learner before learning starts (acting only) and with updates.
+``--minatar`` measures MinAtar Breakout training (its preset: 3x3x16 conv, 128
+units, centered RMSProp, batch 32), K seeds batched, learning from step 500
+(``--max-seeds`` applies to Acrobot only).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import statistics
 import tempfile
@@ -36,12 +39,27 @@ import torch
 
 from agents.config import atari_overrides, make_config, minatar_overrides
 from agents.envs import make_task_env
-from agents.loop import Trainer
+from agents.loop import COMPILE_MODES, Trainer
+from agents.replay import Batch
+
+
+@dataclasses.dataclass
+class Rate:
+    """One run: env steps/s over the whole run, and the first update's seconds (its compile)."""
+
+    total: float
+    first_update_s: float = 0.0
+    steps: int = 0
+
+    def after_first(self) -> float:
+        """Env steps/s without the first update's time."""
+        wall = self.steps / self.total
+        return self.steps / (wall - self.first_update_s)
 
 
 def ours(
     algo: str, steps: int, seeds: list[int], compile: str = "none", **overrides: object
-) -> float:
+) -> Rate:
     """Aggregate env steps/s of one batched run of ``seeds`` (compile time included)."""
     settings = {
         "env_id": "Acrobot-v1",
@@ -57,13 +75,25 @@ def ours(
     with tempfile.TemporaryDirectory() as d:
         dirs = [Path(d) / f"s{s}" for s in seeds]
         trainer = Trainer(algo, cfg, dirs, seeds=seeds, progress=False, compile=compile)
+        update, first = trainer.update, list[float]()
+
+        def timed_update(batch: Batch) -> dict[str, torch.Tensor]:
+            if first:
+                return update(batch)
+            t = time.perf_counter()
+            out = update(batch)
+            first.append(time.perf_counter() - t)
+            return out
+
+        trainer.update = timed_update
         t = time.perf_counter()
         trainer.run()
-        return len(seeds) * steps / (time.perf_counter() - t)
+        n = len(seeds) * steps
+        return Rate(n / (time.perf_counter() - t), first[0] if first else 0.0, n)
 
 
-#: One measurement: the round's index (the seed of a 1-seed run) -> env steps/s.
-Measure = Callable[[int], float]
+#: One measurement: the round's index (the seed of a 1-seed run) -> its rate.
+Measure = Callable[[int], Rate]
 
 
 def batched(
@@ -73,7 +103,7 @@ def batched(
     return lambda _round: ours(algo, steps, seeds, compile, **overrides)
 
 
-def sb3_dqn(steps: int, seed: int) -> float:
+def sb3_dqn(steps: int, seed: int) -> Rate:
     from stable_baselines3 import DQN
 
     model = DQN(
@@ -99,54 +129,70 @@ def sb3_dqn(steps: int, seed: int) -> float:
     )
     t = time.perf_counter()
     model.learn(total_timesteps=steps)
-    return steps / (time.perf_counter() - t)
+    return Rate(steps / (time.perf_counter() - t), steps=steps)
 
 
-def interleaved(learners: dict[str, Measure], repeats: int) -> dict[str, list[float]]:
+def interleaved(learners: dict[str, Measure], repeats: int) -> dict[str, list[Rate]]:
     """``repeats`` rounds of every measurement, one after another; the rates of each."""
-    rates: dict[str, list[float]] = {name: [] for name in learners}
+    rates: dict[str, list[Rate]] = {name: [] for name in learners}
     for r in range(repeats):
         for name, run in learners.items():
             rates[name].append(run(r))
-        print(f"round {r}: " + ", ".join(f"{n} {v[-1]:.0f}" for n, v in rates.items()), flush=True)
+        done = ", ".join(f"{n} {v[-1].total:.0f}" for n, v in rates.items())
+        print(f"round {r}: {done}", flush=True)
     return rates
 
 
-def report(title: str, rates: dict[str, list[float]], base: str) -> None:
-    med = {k: statistics.median(v) for k, v in rates.items()}
+def report(title: str, rates: dict[str, list[Rate]], base: str) -> None:
+    """A markdown table: median rates, each run's, the ratio to ``base``, the compile time."""
+    med = {k: statistics.median(r.total for r in v) for k, v in rates.items()}
+    after = {k: statistics.median(r.after_first() for r in v) for k, v in rates.items()}
     print(f"\n{title}; load average {os.getloadavg()[0]:.2f}")
-    print(f"| learner | env steps/s (median) | runs | ratio to {base} |")
-    print("|---|---|---|---|")
+    print(
+        f"| learner | env steps/s (median) | runs | ratio to {base} "
+        "| first update (compile), s | steps/s after it | its ratio |"
+    )
+    print("|---|---|---|---|---|---|---|")
     for k, v in med.items():
-        runs = ", ".join(f"{x:.0f}" for x in rates[k])
-        print(f"| {k} | {v:.0f} | {runs} | {v / med[base]:.2f}x |")
+        runs = ", ".join(f"{x.total:.0f}" for x in rates[k])
+        first = statistics.median(r.first_update_s for r in rates[k])
+        print(
+            f"| {k} | {v:.0f} | {runs} | {v / med[base]:.2f}x | {first:.1f} "
+            f"| {after[k]:.0f} | {after[k] / after[base]:.2f}x |"
+        )
+
+
+def modes(
+    algo: str, name: str, args: argparse.Namespace, seeds: list[int], **kw: object
+) -> dict[str, Measure]:
+    """One measurement of ``seeds`` batched per ``--compile`` mode (1 seed: the round's seed)."""
+    out: dict[str, Measure] = {}
+    for mode in args.compile:
+        label = f"ours {name}, {len(seeds)} seed{'s' if len(seeds) > 1 else ''}, --compile {mode}"
+        if len(seeds) == 1:
+            out[label] = lambda r, m=mode: ours(algo, args.steps, [r], m, **kw)  # type: ignore[misc]
+        else:
+            out[label] = batched(algo, args.steps, seeds, mode, **kw)
+    return out
 
 
 def acrobot(args: argparse.Namespace) -> None:
     k = list(range(args.seeds))
-    learners: dict[str, Measure] = {
-        "SB3 DQN": lambda r: sb3_dqn(args.steps, r),
-        "ours DQN, 1 seed": lambda r: ours("dqn", args.steps, [r]),
-        "ours PSADPG, 1 seed": lambda r: ours("psadpg", args.steps, [r]),
-        f"ours DQN, {len(k)} seeds": batched("dqn", args.steps, k),
-        f"ours PSADPG, {len(k)} seeds": batched("psadpg", args.steps, k),
-    }
-    for mode in ("update", "optimizer") if args.compile else ():
+    learners: dict[str, Measure] = {"SB3 DQN": lambda r: sb3_dqn(args.steps, r)}
+    for seeds in ([0], k):
         for algo, name in (("dqn", "DQN"), ("psadpg", "PSADPG")):
-            learners[f"ours {name}, {len(k)} seeds, --compile {mode}"] = batched(
-                algo, args.steps, k, mode
-            )
+            learners.update(modes(algo, name, args, seeds))
     rates = interleaved(learners, args.repeats)
     report(f"Acrobot-v1, {args.steps} steps per seed, {args.repeats} rounds", rates, "SB3 DQN")
     if args.max_seeds > len(k):
         big = list(range(args.max_seeds))
         for algo in ("dqn", "psadpg"):
-            rate = ours(algo, args.steps, big)
+            rate = ours(algo, args.steps, big, args.compile[-1]).total
             print(f"largest batch tried: {algo}, {len(big)} seeds: {rate:.0f} env steps/s")
 
 
 def amidar(args: argparse.Namespace) -> None:
-    def env_alone(steps: int) -> float:
+    def env_alone(steps: int) -> Rate:
         env = make_task_env("ALE/Amidar-v5")
         rng = np.random.default_rng(0)
         env.reset(seed=0)
@@ -155,7 +201,7 @@ def amidar(args: argparse.Namespace) -> None:
             _, _, term, trunc, _ = env.step(int(rng.integers(10)))
             if term or trunc:
                 env.reset()
-        return steps / (time.perf_counter() - t)
+        return Rate(steps / (time.perf_counter() - t), steps=steps)
 
     atari = {**atari_overrides(), "env_id": "ALE/Amidar-v5", "loss": "mse", "grad_clip": 0.0}
     acting = {**atari, "learning_starts": 10**9, "buffer_size": 10_000}
@@ -170,7 +216,7 @@ def amidar(args: argparse.Namespace) -> None:
     }
     rates = interleaved(learners, args.repeats)
     report(f"ALE/Amidar-v5, {n} agent steps per run", rates, "Amidar env alone (random actions)")
-    med = {k: statistics.median(v) for k, v in rates.items()}
+    med = {k: statistics.median(r.total for r in v) for k, v in rates.items()}
     ratio = med["ours PSADPG, training"] / med["ours DQN, training"]
     print(f"PSADPG / DQN while training: {ratio:.2f}x")
 
@@ -184,16 +230,12 @@ def minatar(args: argparse.Namespace) -> None:
         "grad_clip": 0.0,  # MinAtar does not clip (ours() clips DQN at 10 for Acrobot)
         "checkpoint_every": 0,
     }
-    learners = {
-        f"ours {name}, {len(k)} seeds, --compile {mode}": batched(
-            algo, args.steps, k, mode, **preset
-        )
-        for algo, name in (("dqn", "DQN"), ("psadpg", "PSADPG"))
-        for mode in ("none", "optimizer")
-    }
+    learners: dict[str, Measure] = {}
+    for algo, name in (("dqn", "DQN"), ("psadpg", "PSADPG")):
+        learners.update(modes(algo, name, args, k, **preset))
     rates = interleaved(learners, args.repeats)
     for name in ("DQN", "PSADPG"):
-        base = f"ours {name}, {len(k)} seeds, --compile none"
+        base = next(n for n in rates if f" {name}, " in n)
         mine = {n: v for n, v in rates.items() if f" {name}, " in n}
         report(f"MinAtar/Breakout-v1, {name}, {args.steps} steps per seed", mine, base)
 
@@ -207,7 +249,13 @@ def main() -> None:
     which = parser.add_mutually_exclusive_group()
     which.add_argument("--atari", action="store_true", help="measure Amidar instead")
     which.add_argument("--minatar", action="store_true", help="measure MinAtar Breakout instead")
-    parser.add_argument("--compile", action="store_true", help="add torch.compile'd runs")
+    parser.add_argument(
+        "--compile",
+        nargs="+",
+        choices=COMPILE_MODES,
+        default=["none", "update"],
+        help="our learners' saei-train --compile modes, each run side by side",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     amidar(args) if args.atari else minatar(args) if args.minatar else acrobot(args)

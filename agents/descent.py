@@ -1,0 +1,174 @@
+"""One optimiser step as a function of tensors, the same eager and inside ``torch.compile``.
+
+:func:`descend` takes the gradient of a loss written over a parameter dict
+with ``torch.func`` (no ``.grad``, no autograd graph kept), clips it per seed
+and applies torch.optim's own update rule (its functional ``adam`` /
+``rmsprop``) to the parameters and the state tensors the optimiser keeps in
+``optimizer.state``, so its ``state_dict`` is what ``optimizer.step()`` would
+leave. Nothing here breaks a ``torch.compile(fullgraph=True)`` graph.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import torch
+from torch.optim.adam import adam
+from torch.optim.rmsprop import rmsprop
+
+from agents.ensemble import clip_grad_norm_per_seed
+
+#: A loss over a parameter dict: ``params -> (loss summed over seeds, what the caller wants back)``.
+LossFn = Callable[[dict[str, torch.Tensor]], tuple[torch.Tensor, Any]]
+#: An optimiser step: ``(optimizer, parameters, their gradients) -> None``, in place.
+OptimizerStep = Callable[[torch.optim.Optimizer, list[torch.Tensor], list[torch.Tensor]], None]
+
+
+def prepare_state(optimizer: torch.optim.Optimizer) -> None:
+    """Create ``optimizer``'s per-parameter state now, as its first ``step()`` would.
+
+    Example:
+        >>> p = torch.nn.Parameter(torch.zeros(2, 3))
+        >>> opt = torch.optim.Adam([p])
+        >>> prepare_state(opt)
+        >>> sorted(opt.state[p]), p.grad is None
+        (['exp_avg', 'exp_avg_sq', 'step'], True)
+    """
+    params = [p for group in optimizer.param_groups for p in group["params"]]
+    missing = [p for p in params if not optimizer.state.get(p)]
+    if missing:
+        # torch.optim builds its state lazily inside step(), in _init_group, and only
+        # for parameters with a gradient: zero gradients stand in for one, once.
+        for p in missing:
+            p.grad = torch.zeros_like(p)
+        for group in optimizer.param_groups:
+            optimizer._init_group(group, *([] for _ in range(6)))  # type: ignore[attr-defined]
+        for p in missing:
+            p.grad = None
+    if any(p.is_cuda for p in params):  # CUDA graphs keep these tensors at fixed addresses
+        for state in optimizer.state.values():
+            for t in state.values():
+                torch._dynamo.mark_static_address(t)
+
+
+def optimizer_step(
+    optimizer: torch.optim.Optimizer, params: list[torch.Tensor], grads: list[torch.Tensor]
+) -> None:
+    """``optimizer``'s update (Adam or RMSprop, one param group) of ``params`` by ``grads``.
+
+    Runs torch's functional update over ``optimizer.state``'s tensors
+    (:func:`prepare_state` must have created them). Inside ``torch.compile``
+    the fused Adam kernel (which Dynamo does not trace) gives way to the
+    unfused one: the same rule, rounded differently.
+
+    Example:
+        >>> p = torch.nn.Parameter(torch.zeros(2))
+        >>> opt = torch.optim.Adam([p], lr=0.1)
+        >>> prepare_state(opt)
+        >>> with torch.no_grad():
+        ...     optimizer_step(opt, [p], [torch.tensor([1.0, -1.0])])
+        >>> [round(x, 4) for x in p.tolist()], int(opt.state[p]["step"])
+        ([-0.1, 0.1], 1)
+    """
+    (group,) = optimizer.param_groups
+    state = [optimizer.state[p] for p in params]
+    steps = [s["step"] for s in state]
+    common = {
+        "foreach": group["foreach"],
+        "capturable": group["capturable"],
+        "differentiable": group["differentiable"],
+        "maximize": group["maximize"],
+        "lr": group["lr"],
+        "eps": group["eps"],
+        "weight_decay": group["weight_decay"],
+    }
+    if isinstance(optimizer, torch.optim.Adam):
+        amsgrad = group["amsgrad"]
+        adam(
+            params,
+            grads,
+            [s["exp_avg"] for s in state],
+            [s["exp_avg_sq"] for s in state],
+            [s["max_exp_avg_sq"] for s in state] if amsgrad else [],
+            steps,
+            fused=group["fused"] and not torch.compiler.is_compiling(),
+            decoupled_weight_decay=group["decoupled_weight_decay"],
+            amsgrad=amsgrad,
+            beta1=group["betas"][0],
+            beta2=group["betas"][1],
+            **common,
+        )
+    elif isinstance(optimizer, torch.optim.RMSprop):
+        rmsprop(
+            params,
+            grads,
+            [s["square_avg"] for s in state],
+            [s["grad_avg"] for s in state] if group["centered"] else [],
+            [s["momentum_buffer"] for s in state] if group["momentum"] > 0 else [],
+            steps,
+            alpha=group["alpha"],
+            momentum=group["momentum"],
+            centered=group["centered"],
+            **common,
+        )
+    else:
+        raise TypeError(f"expected a torch.optim.Adam or RMSprop, got {type(optimizer).__name__}")
+
+
+def descend(
+    optimizer: torch.optim.Optimizer,
+    module: torch.nn.Module,
+    loss_fn: LossFn,
+    max_norm: float = 0.0,
+    step: OptimizerStep = optimizer_step,
+) -> Any:
+    """One ``step`` of ``module``'s trainable parameters on ``loss_fn``; returns its second output.
+
+    ``loss_fn(params)`` runs the module with ``params`` in place of its own
+    (``torch.func.functional_call``); its gradient is taken for those alone,
+    so a loss that also runs through another network leaves that one alone.
+    Each seed's parameters only enter its own loss, so the gradient of the
+    sum is each seed's own; ``max_norm`` > 0 clips it per seed.
+
+    Example:
+        >>> from torch.func import functional_call
+        >>> net = torch.nn.Linear(2, 1)
+        >>> opt = torch.optim.Adam(net.parameters(), lr=0.1)
+        >>> prepare_state(opt)
+        >>> def loss_fn(params):
+        ...     loss = functional_call(net, params, (torch.ones(4, 2),)).pow(2).mean()
+        ...     return loss, loss
+        >>> first = descend(opt, net, loss_fn)
+        >>> bool(descend(opt, net, loss_fn) < first)
+        True
+    """
+    params: dict[str, torch.Tensor] = {
+        name: p for name, p in module.named_parameters() if p.requires_grad
+    }
+    grads, aux = torch.func.grad(loss_fn, has_aux=True)(params)
+    flat = [grads[name] for name in params]
+    if max_norm > 0:
+        flat, _ = clip_grad_norm_per_seed(flat, max_norm)
+    with torch.no_grad():  # the parameters and the state are updated in place
+        step(optimizer, list(params.values()), flat)
+    return aux
+
+
+def submodule_params(
+    params: dict[str, torch.Tensor], module: torch.nn.Module, sub: torch.nn.Module
+) -> dict[str, torch.Tensor]:
+    """The entries of ``module``'s parameter dict ``params`` that belong to its submodule ``sub``.
+
+    Keyed as ``sub.named_parameters()`` names them, for ``functional_call(sub, ...)``.
+
+    Example:
+        >>> net = torch.nn.Sequential(torch.nn.Linear(2, 3), torch.nn.Linear(3, 1))
+        >>> sorted(submodule_params(dict(net.named_parameters()), net, net[1]))
+        ['bias', 'weight']
+    """
+    prefix = next(name for name, m in module.named_modules() if m is sub) + "."
+    return {name[len(prefix) :]: p for name, p in params.items() if name.startswith(prefix)}
+
+
+__all__ = ["LossFn", "descend", "optimizer_step", "prepare_state", "submodule_params"]
