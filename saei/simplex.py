@@ -73,16 +73,6 @@ def positive_finite(value: Any, name: str) -> float:
     return float(value)
 
 
-def _fast_values(action: Any, n: int) -> list[float] | None:
-    """A float ndarray of shape ``(n,)`` as a list of Python floats, else ``None``."""
-    if type(action) is not np.ndarray or action.dtype not in _FAST_DTYPES:
-        return None
-    if action.shape != (n,):
-        return None
-    values: list[float] = action.tolist()
-    return values
-
-
 def validated(action: Any, shape: tuple[int, ...]) -> NDArray[Any]:
     """``action`` as a finite real array of ``shape``, or ``ValueError``.
 
@@ -441,16 +431,29 @@ class SimplexNormalization:
         """``"sum"`` of a non-negative float ndarray with a finite positive sum."""
         if self.mode != "sum":
             return None
-        values = _fast_values(action, n)
-        if values is None:
+        # The guard of both fast paths, inline: a helper's call would cost more than it does.
+        if (
+            type(action) is not np.ndarray
+            or action.dtype not in _FAST_DTYPES
+            or action.shape != (n,)
+        ):
             return None
+        values: list[float] = action.tolist()
+        # One pass finds a negative entry and sums left to right, as _ordered_sum.
         total = 0.0
-        for value in values:  # left to right, as _ordered_sum
+        for value in values:
+            if value < 0.0:
+                return None
             total += value
-        # A finite positive sum of non-negative entries rules out NaN and inf.
-        if not (0.0 < total < _INF) or min(values) < 0.0:
+        # With no negative entry, a finite positive sum rules out NaN and inf.
+        if not 0.0 < total < _INF:
             return None
-        return [(value + 0.0) / total for value in values]
+        # Plain loops: on CPython 3.11 a comprehension's own frame (and min()) cost
+        # more than the arithmetic of a short vector.
+        probs = []
+        for value in values:
+            probs.append((value + 0.0) / total)
+        return probs
 
     def binary(self, x: FloatArray) -> FloatArray:
         """``[1 - x, x]`` along a new last axis: ``x`` is the probability of a 1.
@@ -487,19 +490,32 @@ class TemperedSoftmax:
 
     def fast(self, action: Any, n: int) -> list[float] | None:
         """Softmax of a float ndarray of shape ``(n,)`` with a finite sum."""
-        values = _fast_values(action, n)
-        if values is None:
+        if (
+            type(action) is not np.ndarray
+            or action.dtype not in _FAST_DTYPES
+            or action.shape != (n,)
+        ):
             return None
-        if not (-_INF < sum(values) < _INF):  # rules out NaN and inf
-            return None
-        peak = max(values)
+        values: list[float] = action.tolist()
+        peak = -_INF  # max(values), found in the pass that refuses NaN and infinities
+        for value in values:
+            if not -_INF < value < _INF:
+                return None
+            if value > peak:
+                peak = value
         scale = self.temperature
+        shifted = []
+        for value in values:
+            shifted.append((value - peak) / scale)
         # NumPy's exp, as in the kernel: math.exp may round differently.
-        weights: list[float] = np.exp([(value - peak) / scale for value in values]).tolist()
+        weights: list[float] = np.exp(shifted).tolist()
         total = 0.0
         for weight in weights:  # left to right, as _ordered_sum
             total += weight
-        return [weight / total for weight in weights]
+        probs = []
+        for weight in weights:
+            probs.append(weight / total)
+        return probs
 
     def binary(self, x: FloatArray) -> FloatArray:
         """``[0, x]`` along a new last axis: ``x`` is the logit of a 1 (a sigmoid after softmax).
