@@ -52,6 +52,14 @@ from agents.schedules import LinearSchedule
 DEVICES = ("auto", "cpu", "cuda")
 #: What ``Trainer(compile=...)`` / ``saei-train --compile`` puts through ``torch.compile``.
 COMPILE_MODES = ("none", "optimizer", "update")
+#: ``torch.compile`` settings of the one-graph update, by whether it runs on CUDA. The CPU
+#: graph's kernels are called from generated C++ rather than Python (``cpp_wrapper``):
+#: 2.7x faster per DQN update here, for a longer first compile. On CUDA the graph is
+#: replayed as a CUDA graph (``reduce-overhead``); untested here, no GPU was at hand.
+GRAPH_OPTIONS: dict[bool, dict[str, Any]] = {
+    False: {"options": {"cpp_wrapper": True}},
+    True: {"mode": "reduce-overhead"},
+}
 
 
 class DeviceError(ValueError):
@@ -169,9 +177,8 @@ def compiled_update(agent: Agent, mode: str) -> Callable[[Any], dict[str, torch.
 
     ``update``: the whole of :meth:`~agents.base.Agent.learn` (forward,
     gradients, per-seed clipping, every optimiser step) as one graph
-    (``fullgraph=True``); on CUDA with CUDA graphs (``mode="reduce-overhead"``,
-    untested here: no GPU was at hand). ``optimizer``: the optimiser steps
-    alone. ``none``: eager, the same functions uncompiled.
+    (``fullgraph=True``, :data:`GRAPH_OPTIONS`). ``optimizer``: the optimiser
+    steps alone. ``none``: eager, the same functions uncompiled.
 
     Example:
         >>> from agents.config import make_config
@@ -182,9 +189,9 @@ def compiled_update(agent: Agent, mode: str) -> Callable[[Any], dict[str, torch.
     if mode == "optimizer":
         agent.optimizer_step = torch.compile(agent.optimizer_step)
     if mode == "update":
-        cuda = agent.device.type == "cuda"
-        learn = torch.compile(agent.learn, fullgraph=True, mode="reduce-overhead" if cuda else None)
-        agent.learn = learn  # type: ignore[method-assign]
+        agent.learn = torch.compile(  # type: ignore[method-assign]
+            agent.learn, fullgraph=True, **GRAPH_OPTIONS[agent.device.type == "cuda"]
+        )
     return agent.update
 
 

@@ -65,6 +65,8 @@ from agents.schedules import epsilon_mix
 
 #: A policy is "near greedy" in a state where its largest probability exceeds this.
 NEAR_GREEDY = 0.99
+#: Below every positive float32: log(max(p, TINY)) is finite and log(p) wherever p > 0.
+TINY = np.finfo(np.float64).tiny
 
 
 def entropy(probs: torch.Tensor) -> torch.Tensor:
@@ -163,9 +165,8 @@ class PSADPG(Agent):
 
     def act(self, obs: np.ndarray, eps: float) -> np.ndarray:
         """The surrogate actions p' = (1 - eps) mu(s) + eps / n, ``(K, n)`` float32."""
-        p = self.probs(self.obs_tensor(obs))[:, 0].double().cpu().numpy()
-        with np.errstate(divide="ignore", invalid="ignore"):
-            h = -np.where(p > 0, p * np.log(p), 0.0).sum(-1)
+        p = self.probs(self.obs_tensor(obs))[:, 0].cpu().numpy().astype(np.float64)
+        h = -(p * np.log(np.maximum(p, TINY))).sum(-1)  # an entry p = 0 adds 0
         self._stats = {"policy_entropy": h, "near_greedy_frac": p.max(-1) > NEAR_GREEDY}
         mixed: np.ndarray = epsilon_mix(p, eps).astype(np.float32)
         return mixed
@@ -295,7 +296,7 @@ class PSADPG(Agent):
 
         def surrogate_action(obs: Any) -> np.ndarray:
             p = self.probs(self.obs_tensor(np.asarray(obs)[None]))[0, 0]
-            out: np.ndarray = p.double().cpu().numpy()
+            out: np.ndarray = p.cpu().numpy().astype(np.float64)
             return out
 
         return surrogate_action
