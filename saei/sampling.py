@@ -244,7 +244,7 @@ def index_columns(
     if overshoot.any():
         last_with_mass = n - 1 - np.argmax(probs.reshape(n, -1)[::-1] > 0.0, axis=0)
         indices = np.where(overshoot, last_with_mass, indices)
-    result: NDArray[np.int64] = indices.reshape(probs.shape[1:]).astype(np.int64)
+    result: NDArray[np.int64] = indices.reshape(probs.shape[1:]).astype(np.int64, copy=False)
     return result
 
 
@@ -425,4 +425,7 @@ class ActionSampler:
                 index_columns(probs[lo:hi], u[b], workspace[lo:hi])
                 for b, (lo, hi) in enumerate(self._blocks)
             ]
-        return np.stack(picks, axis=-1).astype(np.int64)
+        # One block: a view with the block axis, not np.stack's copy.
+        stacked = picks[0][..., np.newaxis] if len(picks) == 1 else np.stack(picks, axis=-1)
+        indices: NDArray[np.int64] = stacked.astype(np.int64, copy=False)
+        return indices

@@ -91,7 +91,7 @@ class ActionLayout:
         """
         if self.is_discrete:
             value = indices[..., 0] + self.starts[0]
-            return int(value) if value.ndim == 0 else value.astype(np.int64)
+            return int(value) if value.ndim == 0 else value.astype(np.int64, copy=False)
         space = self.space
         assert isinstance(space, spaces.MultiDiscrete)
         actions = indices + np.asarray(self.starts)
