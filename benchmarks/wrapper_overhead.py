@@ -5,7 +5,12 @@ time) / (raw step time), the raw env replaying the task actions the wrapper
 sampled (so both follow one trajectory); and the median time to validate,
 normalise and sample a (1024, 18) batch in the vector wrapper's sampler.
 
-    python benchmarks/wrapper_overhead.py [--repeats 15] [--steps 20000]
+Times are this process's CPU time by default (``--clock cpu``): on a shared
+machine, wall time also counts the moments other processes hold the core,
+which scatters the ratios without telling anything about the wrapper;
+``--clock wall`` measures elapsed time instead.
+
+    python benchmarks/wrapper_overhead.py [--repeats 15] [--steps 20000] [--clock cpu|wall]
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -23,8 +29,13 @@ from saei.sampling import ActionSampler
 from saei.simplex import SimplexNormalization
 from saei.spaces import ActionLayout
 
+Clock = Callable[[], float]
+CLOCKS: dict[str, Clock] = {"cpu": time.process_time, "wall": time.perf_counter}
 
-def _time_steps(env: gym.Env[Any, Any], actions: list[Any], steps: int) -> tuple[float, list[Any]]:
+
+def _time_steps(
+    env: gym.Env[Any, Any], actions: list[Any], steps: int, clock: Clock
+) -> tuple[float, list[Any]]:
     """Seconds per step over ``steps`` steps from ``reset(seed=0)``, and the task actions.
 
     Resets (unseeded) when an episode ends; returns the task action of every
@@ -32,16 +43,16 @@ def _time_steps(env: gym.Env[Any, Any], actions: list[Any], steps: int) -> tuple
     """
     env.reset(seed=0)
     taken = []
-    started = time.perf_counter()
+    started = clock()
     for t in range(steps):
         _, _, terminated, truncated, info = env.step(actions[t])
         taken.append(info.get("task_action", actions[t]))
         if terminated or truncated:
             env.reset()
-    return (time.perf_counter() - started) / steps, taken
+    return (clock() - started) / steps, taken
 
 
-def step_ratio(env_id: str, steps: int, repeats: int) -> tuple[float, float, float]:
+def step_ratio(env_id: str, steps: int, repeats: int, clock: Clock) -> tuple[float, float, float]:
     """Median raw step time, wrapped step time and their ratio (interleaved repeats).
 
     The raw env replays the task actions the wrapper sampled: the wrapper leaves
@@ -54,11 +65,11 @@ def step_ratio(env_id: str, steps: int, repeats: int) -> tuple[float, float, flo
     n = wrapped.layout.size
     rng = np.random.default_rng(0)
     probs = [p.astype(np.float32) for p in rng.dirichlet(np.ones(n), size=steps)]
-    _, tasks = _time_steps(wrapped, probs, steps)  # the sequence both envs then follow
+    _, tasks = _time_steps(wrapped, probs, steps, clock)  # the sequence both envs then follow
     raw_times, wrapped_times = [], []
     for _ in range(repeats):
-        raw_seconds, raw_taken = _time_steps(raw, tasks, steps)
-        wrapped_seconds, wrapped_taken = _time_steps(wrapped, probs, steps)
+        raw_seconds, raw_taken = _time_steps(raw, tasks, steps, clock)
+        wrapped_seconds, wrapped_taken = _time_steps(wrapped, probs, steps, clock)
         assert raw_taken == wrapped_taken == tasks, "the two runs diverged"
         raw_times.append(raw_seconds)
         wrapped_times.append(wrapped_seconds)
@@ -66,7 +77,7 @@ def step_ratio(env_id: str, steps: int, repeats: int) -> tuple[float, float, flo
     return statistics.median(raw_times), statistics.median(wrapped_times), statistics.median(ratios)
 
 
-def noise_floor(env_id: str, steps: int, repeats: int) -> float:
+def noise_floor(env_id: str, steps: int, repeats: int, clock: Clock) -> float:
     """Median step-time ratio of two identical raw envs, timed the same way.
 
     What the ratios above cannot resolve: a ratio within this distance of 1
@@ -75,23 +86,23 @@ def noise_floor(env_id: str, steps: int, repeats: int) -> float:
     first, second = gym.make(env_id), gym.make(env_id)
     tasks = [first.action_space.sample() for _ in range(steps)]
     ratios = [
-        _time_steps(second, tasks, steps)[0] / _time_steps(first, tasks, steps)[0]
+        _time_steps(second, tasks, steps, clock)[0] / _time_steps(first, tasks, steps, clock)[0]
         for _ in range(repeats)
     ]
     return statistics.median(ratios)
 
 
-def batch_sampling_time(batch: int, n: int, repeats: int) -> float:
+def batch_sampling_time(batch: int, n: int, repeats: int, clock: Clock) -> float:
     """Median seconds for the vector sampler to validate, normalise and sample."""
     sampler = ActionSampler(ActionLayout.from_space(gym.spaces.Discrete(n)), SimplexNormalization())
     sampler.reseed(0)
     actions = np.random.default_rng(1).random((batch, n), dtype=np.float32)
     times = []
     for _ in range(repeats):
-        started = time.perf_counter()
+        started = clock()
         for _ in range(100):
             sampler.draw_batch(actions)
-        times.append((time.perf_counter() - started) / 100)
+        times.append((clock() - started) / 100)
     return statistics.median(times)
 
 
@@ -99,7 +110,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--steps", type=int, default=20000)
+    parser.add_argument("--clock", choices=sorted(CLOCKS), default="cpu")
     args = parser.parse_args()
+    clock = CLOCKS[args.clock]
     envs = ["CartPole-v1"]
     try:
         import ale_py
@@ -108,16 +121,17 @@ def main() -> None:
         envs.append("ALE/Amidar-v5")
     except ImportError:
         print("ale-py not installed: skipping ALE/Amidar-v5")
+    print(f"times: {args.clock} clock, median of {args.repeats} interleaved repeats")
     print(f"{'env':16} {'raw us/step':>12} {'wrapped us/step':>16} {'ratio':>7}")
     for env_id in envs:
         steps = args.steps if env_id == "CartPole-v1" else max(args.steps // 10, 200)
-        raw, wrapped, ratio = step_ratio(env_id, steps, args.repeats)
-        floor = noise_floor(env_id, steps, args.repeats)
+        raw, wrapped, ratio = step_ratio(env_id, steps, args.repeats, clock)
+        floor = noise_floor(env_id, steps, args.repeats, clock)
         print(
             f"{env_id:16} {raw * 1e6:12.2f} {wrapped * 1e6:16.2f} {ratio:7.3f}"
             f"   (raw vs raw: {floor:.3f})"
         )
-    seconds = batch_sampling_time(1024, 18, args.repeats)
+    seconds = batch_sampling_time(1024, 18, args.repeats, clock)
     print(f"vector sampler, (1024, 18) batch: {seconds * 1e6:.1f} us (median of {args.repeats})")
 
 
