@@ -1,0 +1,130 @@
+"""The cheap single-env step: the same results and the same errors as the full path.
+
+A float16/32/64 ndarray of the right shape takes the pure-Python fast path; a
+list of the same values takes the full NumPy path. Whatever the fast path
+does early (refusing a negative entry mid-sum, finding a logit's peak while
+it checks finiteness), both must give the same probabilities, the same task
+actions from the same seed, and the same error for a bad action.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from saei import SurrogateLogitEnv, SurrogateProbabilityEnv
+from saei.vector import SurrogateProbabilityVectorEnv
+
+
+class Arms(gym.Env[np.ndarray, int]):
+    """One state, ``Discrete(n, start=-1)`` actions; never ends."""
+
+    observation_space = gym.spaces.Box(0.0, 1.0, (1,), np.float32)
+
+    def __init__(self, n: int) -> None:
+        self.action_space = gym.spaces.Discrete(n, start=-1)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action: int):
+        assert self.action_space.contains(action), action
+        return np.zeros(1, np.float32), 0.0, False, False, {}
+
+
+def _steps(env: gym.Env, actions: list[Any]) -> list[tuple[int, np.ndarray]]:
+    """``(task_action, action_probs)`` of each action, from ``reset(seed=7)``."""
+    env.reset(seed=7)
+    out = []
+    for action in actions:
+        info = env.step(action)[-1]
+        out.append((info["task_action"], info["action_probs"]))
+    return out
+
+
+def _assert_same(fast: list[tuple[int, np.ndarray]], full: list[tuple[int, np.ndarray]]) -> None:
+    for (fast_action, fast_probs), (full_action, full_probs) in zip(fast, full, strict=True):
+        assert fast_action == full_action
+        assert fast_probs.dtype == full_probs.dtype == np.float64
+        assert fast_probs.tobytes() == full_probs.tobytes()  # bits, signs of zeros included
+
+
+PROBABILITY_ACTIONS = [
+    [0.2, 0.3, 0.5],
+    [0.0, -0.0, 1.0],  # -0.0 comes back as 0.0
+    [0.5, -0.25, 0.5],  # a negative entry: clipped (the fast path refuses it mid-sum)
+    [-1.0, -2.0, -0.5],  # no positive entry: uniform
+    [1e308, 1e308, 1e308],  # the sum overflows: rescaled
+    [0.0, 0.0, 3.0],
+]
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32, np.float16])
+def test_probability_steps_agree_with_the_full_path(dtype):
+    with np.errstate(over="ignore"):  # 1e308 is beyond float32 and float16
+        actions = [a for a in PROBABILITY_ACTIONS if np.isfinite(np.asarray(a, dtype)).all()]
+    fast = _steps(SurrogateProbabilityEnv(Arms(3)), [np.asarray(a, dtype) for a in actions])
+    full = _steps(
+        SurrogateProbabilityEnv(Arms(3)),
+        [np.asarray(a, dtype).tolist() for a in actions],
+    )
+    _assert_same(fast, full)
+    zero = fast[1][1]
+    assert not np.signbit(zero).any()
+    assert fast[2][1][1] == 0.0
+    np.testing.assert_array_equal(fast[3][1], np.full(3, 1 / 3))
+
+
+LOGIT_ACTIONS = [
+    [0.0, np.log(3.0), -1.0],
+    [2.0, 5.0, 5.0],  # tied peaks, not first
+    [-0.0, 0.0, -0.0],
+    [1e308, -1e308, 0.0],  # a shift beyond float64: that action gets no mass
+]
+
+
+@pytest.mark.parametrize("temperature", [1.0, 0.3])
+def test_logit_steps_agree_with_the_full_path(temperature):
+    def env() -> SurrogateLogitEnv:
+        return SurrogateLogitEnv(Arms(3), temperature=temperature)
+
+    fast = _steps(env(), [np.asarray(a) for a in LOGIT_ACTIONS])
+    full = _steps(env(), [list(a) for a in LOGIT_ACTIONS])
+    _assert_same(fast, full)
+    assert fast[3][1][1] == 0.0
+
+
+@pytest.mark.parametrize("make", [SurrogateProbabilityEnv, SurrogateLogitEnv])
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_a_non_finite_entry_raises_the_same_error_as_before(make, bad, dtype):
+    env = make(Arms(3))
+    env.reset(seed=0)
+    action = np.array([0.5, bad, 0.5], dtype)
+    with pytest.raises(ValueError) as error:
+        env.step(action)
+    assert str(error.value) == f"surrogate action must be finite, received {action!r}"
+
+
+@pytest.mark.parametrize("make", [SurrogateProbabilityEnv, SurrogateLogitEnv])
+def test_a_wrong_shape_still_names_the_shape(make):
+    env = make(Arms(3))
+    env.reset(seed=0)
+    action = np.array([0.5, 0.5], np.float32)
+    with pytest.raises(ValueError, match=r"must have shape \(3,\), received .* of shape \(2,\)"):
+        env.step(action)
+
+
+def test_vector_task_actions_of_one_step_are_not_changed_by_the_next():
+    envs = SurrogateProbabilityVectorEnv(gym.make_vec("CartPole-v1", num_envs=3))
+    envs.reset(seed=0)
+    first = envs.step(np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 0.0]]))[-1]["task_action"]
+    kept = first.copy()
+    envs.step(np.array([[0.0, 1.0], [1.0, 0.0], [0.0, 1.0]]))
+    np.testing.assert_array_equal(first, kept)
+    assert first.dtype == np.int64
+    envs.close()
