@@ -213,10 +213,12 @@ def index_from_uniform(probs: Sequence[float], u: float) -> int:
         2
     """
     cumulative = 0.0
-    for index, p in enumerate(probs):
+    index = 0  # counted by hand: cheaper than enumerate() for a few actions
+    for p in probs:
         cumulative += p
         if u < cumulative:
             return index
+        index += 1
     return max(i for i, p in enumerate(probs) if p > 0.0)
 
 
