@@ -8,7 +8,7 @@ the global NumPy state and never the task env's generator.
 Sampling is by inversion: with ``u ~ U[0, 1)`` the chosen index is the number
 of cumulative probabilities ``<= u``, so an action of zero probability is never
 chosen (if rounding leaves ``u`` above the total, the last action with mass is
-taken). :func:`index_from_uniform` (pure Python, for one vector on the hot path)
+taken). :func:`index_from_uniform` (pure Python, for one vector or a few on the hot path)
 and :func:`indices_from_uniform` (NumPy, batched) implement the same rule and
 agree bit for bit.
 """
@@ -43,6 +43,10 @@ SAMPLINGS: Final = ("sample", "greedy")
 #: Salt mixed into every seed, so the wrapper's stream differs from the stream
 #: of an inner env seeded with the same integer.
 _SEED_SALT: Final = 0x5AE1
+#: Up to this many rows, an unmasked ``Discrete`` batch is sampled row by row
+#: in pure Python (``ActionSampler._draw_rows``), where NumPy's per-call cost
+#: would dominate; beyond it, in one NumPy pass.
+_ROW_BY_ROW_BATCH: Final = 16
 Seed = int | Sequence[int] | None
 
 
@@ -356,6 +360,10 @@ class ActionSampler:
         """
         if batch is None:
             batch = int(np.shape(actions)[0]) if np.ndim(actions) >= 1 else -1
+        if masks is None and self._single and 0 < batch <= _ROW_BY_ROW_BATCH:
+            drawn = self._draw_rows(actions, batch)
+            if drawn is not None:
+                return drawn
         rows = validated(actions, (batch, self._n))
         x = self._workspace("actions", (self._n, batch))
         np.copyto(x, rows.T)
@@ -363,6 +371,29 @@ class ActionSampler:
         columns = self.columns(x, allowed)
         u = None if self._greedy else self.uniforms.generator.random((len(self._blocks), batch))
         return self.layout.to_task_action(self._choose(columns, u)), columns.T
+
+    def _draw_rows(self, actions: Any, batch: int) -> tuple[NDArray[np.int64], FloatArray] | None:
+        """:meth:`draw_batch` of a small unmasked batch, row by row on the single-env fast path.
+
+        About thirty NumPy calls sample a batch whatever its size: for a few
+        rows, the pure-Python path of :meth:`draw` is several times cheaper,
+        and it gives the same bits and draws the same uniforms. ``None``
+        (nothing drawn) unless every row takes that path.
+        """
+        if type(actions) is not np.ndarray or actions.shape != (batch, self._n):
+            return None
+        rows = []
+        for row in actions:
+            probs = self._fast(row, self._n)
+            if probs is None:
+                return None
+            rows.append(probs)
+        if self._greedy:
+            indices = [probs.index(max(probs)) for probs in rows]
+        else:
+            u = self.uniforms.generator.random(batch).tolist()
+            indices = [index_from_uniform(probs, v) for probs, v in zip(rows, u, strict=True)]
+        return np.array(indices, dtype=np.int64) + self._start, np.array(rows)
 
     def _workspace(self, name: str, shape: tuple[int, ...]) -> FloatArray:
         """A float64 scratch array kept between calls of the same batch shape.

@@ -3,7 +3,9 @@
 One wrapper around the whole vector env (``SyncVectorEnv``, ``AsyncVectorEnv``
 or a custom vector env such as ``make_vec(..., vectorization_mode=
 "vector_entry_point")``): all sub-envs' actions are validated, normalised and
-sampled in one NumPy pass, with one generator of the wrapper's own.
+sampled together, with one generator of the wrapper's own (in one NumPy pass;
+up to 16 unmasked ``Discrete`` sub-envs row by row in pure Python, which is
+cheaper there and gives the same bits and draws).
 """
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
 """The cheap single-env step: the same results and the same errors as the full path.
 
 A float16/32/64 ndarray of the right shape takes the pure-Python fast path; a
-list of the same values takes the full NumPy path. Whatever the fast path
+list of the same values takes the full NumPy path. A small unmasked batch is
+sampled row by row on that fast path, a large one in one NumPy pass. Whatever the fast path
 does early (refusing a negative entry mid-sum, finding a logit's peak while
 it checks finiteness), both must give the same probabilities, the same task
 actions from the same seed, and the same error for a bad action.
@@ -16,6 +17,9 @@ import numpy as np
 import pytest
 
 from saei import SurrogateLogitEnv, SurrogateProbabilityEnv
+from saei.sampling import ActionSampler
+from saei.simplex import SimplexNormalization
+from saei.spaces import ActionLayout
 from saei.vector import SurrogateProbabilityVectorEnv
 
 
@@ -128,3 +132,54 @@ def test_vector_task_actions_of_one_step_are_not_changed_by_the_next():
     np.testing.assert_array_equal(first, kept)
     assert first.dtype == np.int64
     envs.close()
+
+
+def _random_rows(count: int, n: int, seed: int) -> np.ndarray:
+    rows = np.random.default_rng(seed).dirichlet(np.ones(n), size=count).astype(np.float32)
+    rows[1] = 0.0
+    rows[1, -1] = 1.0  # one-hot: zero-probability actions are never drawn
+    rows[2, 0] = -0.0
+    return rows
+
+
+@pytest.mark.parametrize("sampling", ["sample", "greedy"])
+@pytest.mark.parametrize("n", [2, 18])
+def test_small_batches_drawn_row_by_row_match_one_numpy_pass(sampling, n):
+    # 40 rows in one call take the NumPy pass; 5 calls of 8 rows go row by row.
+    rows = _random_rows(40, n, seed=n)
+    layout = ActionLayout.from_space(gym.spaces.Discrete(n, start=3))
+    whole = ActionSampler(layout, SimplexNormalization(), sampling, seed=11)
+    parts = ActionSampler(layout, SimplexNormalization(), sampling, seed=11)
+    tasks, probs = whole.draw_batch(rows)
+    drawn = [parts.draw_batch(rows[i : i + 8]) for i in range(0, 40, 8)]
+    part_tasks = np.concatenate([t for t, _ in drawn])
+    part_probs = np.concatenate([p for _, p in drawn])
+    np.testing.assert_array_equal(part_tasks, tasks)
+    assert part_tasks.dtype == tasks.dtype == np.int64
+    assert np.ascontiguousarray(part_probs).tobytes() == np.ascontiguousarray(probs).tobytes()
+    assert tasks[1] == 3 + n - 1
+    # The sampling streams are at the same point afterwards.
+    np.testing.assert_array_equal(whole.draw_batch(rows[:3])[0], parts.draw_batch(rows[:3])[0])
+
+
+def test_a_small_batch_with_a_row_off_the_fast_path_is_sampled_as_one_batch():
+    rows = _random_rows(6, 3, seed=0)
+    rows[4] = [0.5, -0.25, 0.5]  # negative: clipped, on the NumPy pass
+    layout = ActionLayout.from_space(gym.spaces.Discrete(3))
+    small = ActionSampler(layout, SimplexNormalization(), seed=5)
+    reference = ActionSampler(layout, SimplexNormalization(), seed=5)
+    tasks, probs = small.draw_batch(rows)
+    expected = reference.draw_batch(np.concatenate([rows] * 3))  # 18 rows: the NumPy pass
+    np.testing.assert_array_equal(tasks, expected[0][:6])
+    assert np.ascontiguousarray(probs).tobytes() == np.ascontiguousarray(expected[1][:6]).tobytes()
+    np.testing.assert_array_equal(probs[4], [0.5, 0.0, 0.5])
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_a_small_batch_with_a_bad_row_raises_as_before(bad):
+    rows = _random_rows(4, 3, seed=0)
+    rows[2, 1] = bad
+    sampler = ActionSampler(ActionLayout.from_space(gym.spaces.Discrete(3)), SimplexNormalization())
+    with pytest.raises(ValueError) as error:
+        sampler.draw_batch(rows)
+    assert str(error.value) == f"surrogate action must be finite, received {rows!r}"
