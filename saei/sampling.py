@@ -22,7 +22,7 @@ from typing import Any, Final, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from saei.simplex import FloatArray, ProbabilityMap, mask_columns, validated
+from saei.simplex import FloatArray, ProbabilityMap, mask_columns, mask_values, validated
 from saei.spaces import ActionLayout
 
 __all__ = [
@@ -333,9 +333,11 @@ class ActionSampler:
             ``(task_action, probs)``: the action for the task env and the
             float64 probability vector it was drawn from.
         """
-        if mask is None and self._single:
+        if self._single:
             probs = self._fast(action, self._n)
             if probs is not None:
+                if mask is not None:
+                    probs = mask_values(probs, self.as_flat_mask(mask, (self._n,)).tolist())
                 if self._greedy:
                     return self._start + probs.index(max(probs)), np.array(probs)
                 index = index_from_uniform(probs, self.uniforms.next())

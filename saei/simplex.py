@@ -34,6 +34,7 @@ __all__ = [
     "validated",
     "mask_columns",
     "mask_probabilities",
+    "mask_values",
     "normalize",
     "positive_finite",
     "project_onto_simplex",
@@ -276,6 +277,34 @@ def mask_columns(probs: FloatArray, allowed: NDArray[np.bool_]) -> FloatArray:
         total = np.where(nothing_allowed, 1.0, total)
     result: FloatArray = weights / total
     return result
+
+
+def mask_values(probs: list[float], allowed: list[bool]) -> list[float]:
+    """:func:`mask_columns` of one probability vector in pure Python, with the same bits.
+
+    Args:
+        probs: a probability vector.
+        allowed: one flag per action, at least one ``True`` (a validated mask).
+
+    Example:
+        >>> mask_values([0.5, 0.25, 0.25], [False, True, True])
+        [0.0, 0.5, 0.5]
+        >>> mask_values([1.0, 0.0, 0.0], [False, True, True])
+        [0.0, 0.5, 0.5]
+    """
+    weights = []
+    total = 0.0
+    for p, ok in zip(probs, allowed, strict=True):
+        weight = p if ok else 0.0
+        weights.append(weight)
+        total += weight  # left to right, as _ordered_sum
+    if total <= 0.0:  # the allowed actions carry no mass: uniform over them
+        weights = [1.0 if ok else 0.0 for ok in allowed]
+        total = float(sum(allowed))
+    masked = []
+    for weight in weights:
+        masked.append(weight / total)
+    return masked
 
 
 _NORMALIZERS: Final = {"sum": _sum_columns, "project": _project_columns, "strict": _strict_columns}

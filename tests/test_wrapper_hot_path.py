@@ -183,3 +183,65 @@ def test_a_small_batch_with_a_bad_row_raises_as_before(bad):
     with pytest.raises(ValueError) as error:
         sampler.draw_batch(rows)
     assert str(error.value) == f"surrogate action must be finite, received {rows!r}"
+
+
+class MaskedArms(Arms):
+    """``Arms`` that reports ``info["action_mask"]`` from a fixed cycle of masks."""
+
+    def __init__(self, n: int, masks: list[Any]) -> None:
+        super().__init__(n)
+        self._masks = masks
+        self._t = 0
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        obs, _ = super().reset(seed=seed)
+        self._t = 0
+        return obs, {"action_mask": self._masks[0]}
+
+    def step(self, action: int):
+        obs, reward, terminated, truncated, _ = super().step(action)
+        self._t += 1
+        return obs, reward, terminated, truncated, {"action_mask": self._masks[self._t % 3]}
+
+
+MASKS = [
+    np.array([1, 0, 1, 1], np.int8),
+    np.array([True, True, False, False]),
+    np.array([0.0, 0.0, 0.0, 1.0]),
+]
+
+
+@pytest.mark.parametrize("sampling", ["sample", "greedy"])
+def test_masked_steps_agree_with_the_full_path(sampling):
+    actions = [[0.1, 0.2, 0.3, 0.4], [0.0, 0.0, 1.0, 0.0], [0.4, 0.3, 0.2, 0.1]] * 4
+
+    def env() -> SurrogateProbabilityEnv:
+        return SurrogateProbabilityEnv(MaskedArms(4, MASKS), sampling=sampling)
+
+    fast = _steps(env(), [np.asarray(a, np.float32) for a in actions])
+    full = _steps(env(), [np.asarray(a, np.float32).tolist() for a in actions])
+    _assert_same(fast, full)
+    # Masked actions get no mass; allowed ones without mass share it evenly.
+    np.testing.assert_array_equal(fast[1][1], [0.5, 0.5, 0.0, 0.0])
+    assert all(probs[1] == 0.0 for _, probs in fast[::3])
+    assert all(action == 2 for action, _ in fast[2::3])  # start -1: the only allowed is 3rd
+
+
+@pytest.mark.parametrize(
+    ("mask", "message"),
+    [
+        (np.array([1.0, np.nan, 1.0, 1.0]), "must hold 0 or 1 (1: allowed) in every entry"),
+        (np.array([0, 0, 0, 0]), "allows no action in component 0"),
+        (np.array([1, 1, 1]), "must have shape (4,) (one entry per action)"),
+    ],
+)
+def test_a_bad_mask_raises_the_same_error_whatever_carries_the_action(mask, message):
+    errors = []
+    for action in (np.array([0.25] * 4, np.float32), [0.25] * 4):
+        env = SurrogateProbabilityEnv(MaskedArms(4, [mask] * 3))
+        env.reset(seed=0)
+        with pytest.raises(ValueError) as error:
+            env.step(action)
+        errors.append(str(error.value))
+    assert errors[0] == errors[1]
+    assert message in errors[0]
