@@ -50,8 +50,12 @@ from agents.rundir import Mode, claim_run_dirs
 from agents.schedules import LinearSchedule
 
 DEVICES = ("auto", "cpu", "cuda")
-#: What ``Trainer(compile=...)`` / ``saei-train --compile`` puts through ``torch.compile``.
-COMPILE_MODES = ("none", "optimizer", "update")
+#: What ``Trainer(compile=...)`` / ``saei-train --compile`` puts through ``torch.compile``
+#: (``auto``: see :func:`resolve_compile`).
+COMPILE_MODES = ("none", "optimizer", "update", "auto")
+#: ``auto`` compiles the update for runs of at least this many updates: past the
+#: break-even of its compile time measured in ``benchmarks/throughput.py``.
+AUTO_COMPILE_UPDATES = 20_000
 #: ``torch.compile`` settings of the one-graph update, by whether it runs on CUDA. The CPU
 #: graph's kernels are called from generated C++ rather than Python (``cpp_wrapper``):
 #: 2.7x faster per DQN update here, for a longer first compile. On CUDA the graph is
@@ -189,10 +193,41 @@ def compiled_update(agent: Agent, mode: str) -> Callable[[Any], dict[str, torch.
     if mode == "optimizer":
         agent.optimizer_step = torch.compile(agent.optimizer_step)
     if mode == "update":
-        agent.learn = torch.compile(  # type: ignore[method-assign]
+        graph = torch.compile(
             agent.learn, fullgraph=True, **GRAPH_OPTIONS[agent.device.type == "cuda"]
         )
+        warm = [False]
+
+        def learn(batch: Any, *inputs: torch.Tensor) -> dict[str, torch.Tensor]:
+            if not warm[0]:  # the first call compiles, guarded as usual
+                warm[0] = True
+                return graph(batch, *inputs)
+            # Later calls run the one graph without re-checking its guards (about 120 us per
+            # PSADPG update here): nothing the graph reads changes shape or kind in a run.
+            with torch.compiler.set_stance(skip_guard_eval_unsafe=True):
+                return graph(batch, *inputs)
+
+        agent.learn = learn  # type: ignore[method-assign]
     return agent.update
+
+
+def resolve_compile(mode: str, cfg: CommonConfig, step: int = 0) -> str:
+    """The compile mode of a run of ``cfg`` from ``step``: ``auto`` resolved, others kept.
+
+    ``auto`` is ``update`` with at least :data:`AUTO_COMPILE_UPDATES` updates left, else ``none``.
+
+    Example:
+        >>> from agents.config import make_config
+        >>> cfg = make_config("psadpg")
+        >>> resolve_compile("auto", cfg), resolve_compile("none", cfg)
+        ('update', 'none')
+        >>> resolve_compile("auto", make_config("psadpg", total_steps=20_000))
+        'none'
+    """
+    if mode != "auto":
+        return mode
+    updates = max(0, cfg.total_steps - max(step, cfg.learning_starts)) // cfg.train_freq
+    return "update" if updates >= AUTO_COMPILE_UPDATES else "none"
 
 
 def progress_bar(desc: str, total: int, initial: int) -> Any:
@@ -224,8 +259,9 @@ class Trainer:
             only, removed once the env and agents are built).
         device: ``cpu``, ``cuda`` or ``auto``.
         compile: what goes through ``torch.compile`` (:data:`COMPILE_MODES`):
-            ``none``, ``optimizer`` (the optimiser steps) or ``update`` (the whole
-            update as one graph; see :func:`compiled_update`).
+            ``none``, ``optimizer`` (the optimiser steps), ``update`` (the whole
+            update as one graph; see :func:`compiled_update`) or ``auto``
+            (``update`` for long runs, see :func:`resolve_compile`).
         tensorboard: a directory for TensorBoard logs (one sub-directory per seed).
         total_steps: on resume, a new ``total_steps``; ``None`` keeps the checkpoints' own.
 
@@ -295,6 +331,8 @@ class Trainer:
         probe.close()
         self.envs = make_seed_envs(cfg.env_id, len(seeds), self.agent.wrap_env, cfg.clip_rewards)
         self.replay = make_replay(self.agent, cfg, self.device)
+        step = 0 if self.ckpts is None else int(self.ckpts[0]["loop"]["step"])
+        self.compile = resolve_compile(self.compile, cfg, step)
         self.update = compiled_update(self.agent, self.compile)
 
     def _start(self) -> tuple[LoopState, np.ndarray, list[MetricsLog]]:
@@ -429,5 +467,6 @@ __all__ = [
     "Trainer",
     "make_agent",
     "make_replay",
+    "resolve_compile",
     "resolve_device",
 ]

@@ -58,7 +58,14 @@ from agents.envs import (
     is_atari,
     is_minatar,
 )
-from agents.loop import COMPILE_MODES, DEVICES, DeviceError, Interrupted, Trainer
+from agents.loop import (
+    AUTO_COMPILE_UPDATES,
+    COMPILE_MODES,
+    DEVICES,
+    DeviceError,
+    Interrupted,
+    Trainer,
+)
 from agents.rundir import RunDirError, os_error_reason, unwritable_reason
 
 _CHOICES = {"critic": CRITICS, "store": STORES, "loss": LOSSES, "optimizer": OPTIMIZERS}
@@ -125,7 +132,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(
             "--compile",
             choices=COMPILE_MODES,
-            help="torch.compile the optimiser steps or the whole update (default none)",
+            help="torch.compile the whole update as one graph or the optimiser steps; "
+            f"default auto: the update, for runs of {AUTO_COMPILE_UPDATES} updates or more",
         )
         p.add_argument(
             "--tensorboard", type=_path, help="also log to TensorBoard in this directory"
@@ -273,7 +281,7 @@ def _prepare(algo: str, args: dict[str, Any]) -> tuple[Trainer, list[Path]]:
     options = {
         "progress": not args.pop("no_progress", False),
         "device": args.pop("device", "cpu"),
-        "compile": args.pop("compile", "none"),
+        "compile": args.pop("compile", "auto"),
         "tensorboard": args.pop("tensorboard", None),
     }
     out, many = args.pop("out", None), "seeds" in args
