@@ -192,7 +192,8 @@ def _draw(groups: dict[str, list[Run]], band: str, metric: str, title: str | Non
     """The figure: one curve per group, a group of several runs as their mean and band."""
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(7, 4.5))
+    # the legend below the axes: long run labels would cover the curves inside them
+    fig = Figure(figsize=(7, 4.5 + 0.3 * len(groups)), layout="constrained")
     ax, legend = fig.add_subplot(), None
     for label, members in groups.items():
         if len(members) == 1:
@@ -213,11 +214,10 @@ def _draw(groups: dict[str, list[Run]], band: str, metric: str, title: str | Non
         if spread:
             ax.fill_between(grid, *spread, color=line.get_color(), alpha=0.2, linewidth=0)
             legend = f"shaded: {BAND_TITLES[band]} across seeds"
-    ax.legend(title=legend, fontsize="small")
+    fig.legend(title=legend, fontsize="small", loc="outside lower center")
     ax.set(xlabel="environment steps", ylabel=f"mean {metric} of the last {WINDOW} episodes")
     ax.set_title(title or "")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
     return fig
 
 

@@ -92,7 +92,8 @@ def test_seeds_drawn_as_one_curve_with_a_min_max_band(tmp_path, figures, capsys)
     (band,) = ax.collections
     ys = band.get_paths()[0].vertices[:, 1]
     assert ys.min() == pytest.approx(-100.0) and ys.max() == pytest.approx(-81.0)
-    assert ax.get_legend().get_title().get_text() == "shaded: min-max across seeds"
+    (legend,) = figures[0].legends  # below the axes
+    assert legend.get_title().get_text() == "shaded: min-max across seeds"
     assert out.stat().st_size > 1000
 
 
@@ -102,14 +103,14 @@ def test_std_band(tmp_path, figures):
     (ax,) = figures[0].axes
     ys = ax.collections[0].get_paths()[0].vertices[:, 1]
     assert ys.min() == pytest.approx(0.0) and ys.max() == pytest.approx(2.0)
-    assert "1 std" in ax.get_legend().get_title().get_text()
+    assert "1 std" in figures[0].legends[0].get_title().get_text()
 
 
 def test_no_band(tmp_path, figures):
     dirs = [write_run(tmp_path / f"r{s}", [0, 10], [s, s], seed=s) for s in range(2)]
     assert main([*map(str, dirs), "--band", "none", "--out", str(tmp_path / "c")]) == 0
     (ax,) = figures[0].axes
-    assert len(ax.collections) == 0 and ax.get_legend().get_title().get_text() == ""
+    assert len(ax.collections) == 0 and figures[0].legends[0].get_title().get_text() == ""
 
 
 def test_grid_spans_the_steps_every_seed_reached(tmp_path, figures):
