@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from torch.func import functional_call
 
 pytest.importorskip("minatar")
 
@@ -117,8 +118,13 @@ def test_rmsprop_keeps_seeds_independent():
             (pair, obs.repeat(2, 1, 1), target.repeat(2, 1, 1)),
             (alone, obs, target),
         ):
-            loss = (agent.q(x) - y).pow(2).mean((-1, -2)).sum()
-            agent.descend(agent.opt, agent.q, loss)
+
+            def loss_fn(params, agent=agent, x=x, y=y):
+                loss = (functional_call(agent.q, params, (x,)) - y).pow(2).mean((-1, -2))
+                return loss.sum(), loss
+
+            with torch.no_grad():
+                agent.descend(agent.opt, agent.q, loss_fn)
     torch.testing.assert_close(pair.q.fc.weight[1], alone.q.fc.weight[0])
 
 

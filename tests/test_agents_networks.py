@@ -149,11 +149,10 @@ def test_ensemble_linear_is_initialised_like_torch_linear():
 
 
 def test_gradient_clipping_is_per_seed():
-    p = torch.nn.Parameter(torch.zeros(3, 2))
-    p.grad = torch.tensor([[30.0, 40.0], [0.3, 0.4], [0.0, 0.0]])
-    norms = clip_grad_norm_per_seed([p], 5.0)
+    grad = torch.tensor([[30.0, 40.0], [0.3, 0.4], [0.0, 0.0]])
+    (clipped,), norms = clip_grad_norm_per_seed([grad], 5.0)
     torch.testing.assert_close(norms, torch.tensor([50.0, 0.5, 0.0]))
-    torch.testing.assert_close(p.grad, torch.tensor([[3.0, 4.0], [0.3, 0.4], [0.0, 0.0]]))
+    torch.testing.assert_close(clipped, torch.tensor([[3.0, 4.0], [0.3, 0.4], [0.0, 0.0]]))
 
 
 def test_seed_slices_stack_back_and_shared_values_must_agree():
