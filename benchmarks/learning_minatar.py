@@ -253,7 +253,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--checkpoint-every", type=int, default=10_000)
     parser.add_argument("--eval-episodes", type=int, default=10)
     parser.add_argument(
-        "--compile", default="optimizer", choices=COMPILE_MODES, help="saei-train --compile"
+        "--compile", default="auto", choices=COMPILE_MODES, help="saei-train --compile"
     )
     parser.add_argument("--out", type=Path, default=Path("runs/minatar"))
     parser.add_argument("--figure", type=Path, help="learning curves (default OUT/minatar.png)")
