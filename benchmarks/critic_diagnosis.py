@@ -6,11 +6,12 @@ For each run directory of ``saei-train psadpg`` or ``dqn``, plays
 critic values: PSADPG samples a ~ mu(s) through its surrogate env, DQN acts
 greedily. On every visited state it compares the critic's value of that policy
 (PSADPG Q(s, mu(s)), twin critics: the minimum; DQN max_a q(s, a)) with the
-discounted return that followed, G_t = sum_i gamma^i r_(t+i), plus the soft
-value's entropy terms sum_(i>=1) gamma^i alpha H(mu(s_(t+i))) where the run
-learned with an entropy bonus (the critic's own target). States within ``3 /
-(1 - gamma)`` steps of a cut (``--max-steps``; with gamma = 1 the whole
-episode) are left out, their return being unfinished. PSADPG also reports, on
+discounted return that followed (with the rewards clipped where training
+clipped them), plus the soft value's entropy terms where the run learned
+with an entropy bonus, as its k-step target adds them (see
+:func:`soft_returns`). Episodes that did not terminate (a time limit, or
+``--max-steps``) lose their last ``3 / (1 - gamma)`` states, their returns
+being unfinished (with gamma = 1, all of them). PSADPG also reports, on
 the same states, the norm of the actor's gradient (of its loss, entropy term
 included) and of dQ/dp at mu(s) along the simplex (the part that can move mu),
 and mu(s)'s entropy.
@@ -37,37 +38,60 @@ from agents.base import Agent
 from agents.checkpoint import CheckpointError
 from agents.dqn import DQN
 from agents.evaluate import default_seed, load_run
-from agents.psadpg import PSADPG, entropy
+from agents.psadpg import NEAR_GREEDY, PSADPG, entropy
 from saei.evaluation import run_episodes
 
 HELD_OUT_OFFSET = 50_000
 
 
-class RewardLog(gym.Wrapper[Any, Any, Any, Any]):
-    """Keeps every step's reward: :func:`run_episodes` returns only their sums."""
+class StepLog(gym.Wrapper[Any, Any, Any, Any]):
+    """Keeps every step's reward and whether it terminated: :func:`run_episodes` keeps sums."""
 
     def __init__(self, env: gym.Env[Any, Any]) -> None:
         super().__init__(env)
         self.rewards: list[float] = []
+        self.terminated: list[bool] = []
 
     def step(self, action: Any) -> Any:
         out = super().step(action)
         self.rewards.append(float(out[1]))
+        self.terminated.append(bool(out[2]))
         return out
 
 
-def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
-    """G_t = r_t + gamma G_(t+1) for one episode, G after its last step 0.
+def soft_returns(
+    rewards: np.ndarray, bonus: np.ndarray, terminated: bool, gamma: float, n_step: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The returns one episode's critic learns toward, and which of them are finished.
 
-    >>> discounted_returns(np.array([1.0, 0.0, 2.0]), 0.5).tolist()
-    [1.5, 1.0, 2.0]
+    G_t = sum_i gamma^i r_(t+i) + sum_(j>=1) gamma^(j k) bonus_(t+j k): the
+    fixed point of the k-step target ``r + ... + gamma^k (Q'(s', mu'(s')) +
+    alpha H(mu'(s')))``, whose entropy term enters at each bootstrap state
+    only. An episode that did not terminate (a time limit, or cut here) has
+    unfinished returns near its end: those within ``3 / (1 - gamma)`` steps of
+    it (with gamma = 1, all) are marked unfinished.
+
+    Example:
+        >>> g, done = soft_returns(np.ones(3), np.array([0.1, 0.2, 0.3]), True, 0.5, 1)
+        >>> g.round(3).tolist(), done.tolist()  # G_0 = 1 + .5 (1.2) + .25 (1.3)
+        ([1.925, 1.65, 1.0], [True, True, True])
+        >>> soft_returns(np.ones(4), np.full(4, 1.0), True, 1.0, 2)[0].tolist()  # terms at t + 2
+        [5.0, 4.0, 2.0, 1.0]
+        >>> soft_returns(np.ones(4), np.zeros(4), False, 0.5, 1)[1].tolist()  # 3 / (1 - .5) = 6
+        [False, False, False, False]
     """
-    out = np.zeros(len(rewards))
+    length = len(rewards)
+    out = np.zeros(length)
+    soft = np.zeros(length + n_step)
     running = 0.0
-    for t in range(len(rewards) - 1, -1, -1):
+    for t in range(length - 1, -1, -1):
         running = rewards[t] + gamma * running
-        out[t] = running
-    return out
+        if t + n_step < length:
+            soft[t] = gamma**n_step * (bonus[t + n_step] + soft[t + n_step])
+        out[t] = running + soft[t]
+    horizon = round(3 / (1 - gamma)) if gamma < 1 else length
+    finished = np.arange(length) < (length if terminated else length - horizon)
+    return out, finished
 
 
 def diagnose(run_dir: Path, episodes: int, max_steps: int) -> dict[str, Any]:
@@ -76,7 +100,7 @@ def diagnose(run_dir: Path, episodes: int, max_steps: int) -> dict[str, Any]:
     cfg = ckpt["config"]
     is_psadpg = isinstance(agent, PSADPG)
     mode = "sample" if is_psadpg else "greedy"  # the policy the critic values
-    env = RewardLog(agent.wrap_env(task_env, sampling=mode))
+    env = StepLog(agent.wrap_env(task_env, sampling=mode))
     seen: list[np.ndarray] = []
     policy = agent.eval_policy(mode, seed=0)
 
@@ -88,20 +112,24 @@ def diagnose(run_dir: Path, episodes: int, max_steps: int) -> dict[str, Any]:
     played = run_episodes(env, act, episodes, seed=seed, max_steps=max_steps)
     obs = torch.from_numpy(np.stack(seen)).unsqueeze(0)  # (1, steps, ...)
     value, bonus = _values(agent, obs)
-    rewards, keep, targets, start = np.asarray(env.rewards), [], [], 0
-    horizon = int(3 / (1 - cfg.gamma)) if cfg.gamma < 1 else max_steps  # gamma 1: all of it
+    rewards = np.asarray(env.rewards)
+    if cfg.clip_rewards:  # as training's gym.wrappers.ClipReward(env, -1, 1)
+        rewards = np.clip(rewards, -1.0, 1.0)
+    targets, keep, start = [], [], 0
     for length in played.lengths:
-        end, cut = start + length, length == max_steps
-        # the soft value counts the entropy of the states after t: shift the bonus by one
-        shaped = rewards[start:end] + cfg.gamma * np.append(bonus[start + 1 : end], 0.0)
-        targets.append(discounted_returns(shaped, cfg.gamma))
-        keep.append(np.arange(length) < (length - horizon if cut else length))
+        end = start + length
+        g, done = soft_returns(
+            rewards[start:end], bonus[start:end], env.terminated[end - 1], cfg.gamma, cfg.n_step
+        )
+        targets.append(g)
+        keep.append(done)
         start = end
     g, mask = np.concatenate(targets), np.concatenate(keep)
     if mask.sum() < 2:
         raise ValueError(
-            f"{run_dir}: {int(mask.sum())} states with a finished return (episodes cut at "
-            f"{max_steps} steps lose their last {horizon}); raise --max-steps or --episodes"
+            f"{run_dir}: {int(mask.sum())} states with a finished return (episodes that do not "
+            "terminate lose their last 3 / (1 - gamma) steps, all with gamma = 1); "
+            "raise --max-steps or --episodes"
         )
     error = value[mask] - g[mask]
     out: dict[str, Any] = {
@@ -150,7 +178,7 @@ def _actor_gradients(agent: PSADPG, obs: torch.Tensor) -> dict[str, float]:
         "actor_grad_norm": float(torch.linalg.vector_norm(torch.cat([g.flatten() for g in grads]))),
         "dq_dp_tangent_norm": float(tangent.norm(dim=-1).mean()),
         "policy_entropy": float(h.detach().mean()),
-        "near_greedy_frac": float((probs.max(-1).values > 0.99).float().mean()),
+        "near_greedy_frac": float((probs.max(-1).values > NEAR_GREEDY).float().mean()),
     }
 
 
@@ -161,10 +189,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--max-steps", type=int, default=5_000)
     parser.add_argument("--json", type=Path, help="also write the results here")
     args = parser.parse_args(argv)
+    for flag in ("episodes", "max_steps"):
+        if getattr(args, flag) < 1:
+            parser.error(f"--{flag.replace('_', '-')} must be >= 1, got {getattr(args, flag)}")
+    if args.json and not args.json.parent.is_dir():
+        parser.error(f"--json {args.json}: {args.json.parent} is not a directory")
     try:
         results = [diagnose(run, args.episodes, args.max_steps) for run in args.runs]
     except (CheckpointError, ValueError) as exc:
-        sys.exit(f"critic_diagnosis: {exc}")
+        print(f"critic_diagnosis: {exc}", file=sys.stderr)
+        sys.exit(2)
     for r in results:
         print(
             f"{r['run']}: {r['states']} states, Q {r['mean_q']:.2f} vs MC {r['mean_mc_return']:.2f}"
