@@ -329,10 +329,18 @@ def test_icl_seed_reproduces_the_icl_weights_inside_an_sb3_model():
     assert not np.array_equal(first, other)
 
 
-def test_icl_without_icl_seed_is_refused_with_one_line():
-    message = "OneHotReplayBuffer: store='interpolated' needs icl_seed=INT"
-    with pytest.raises(TypeError, match=f"^{re.escape(message)}, the seed"):
-        OneHotReplayBuffer(8, OBS_SPACE, gym.spaces.Box(0, 1, (2,)), store="interpolated")
+@pytest.mark.parametrize(
+    ("icl_seed", "error"),
+    [(None, TypeError), (1.5, TypeError), ("3", TypeError), (True, TypeError), (-1, ValueError)],
+)
+def test_icl_without_an_int_icl_seed_is_refused_with_one_line(icl_seed, error):
+    message = "OneHotReplayBuffer: store='interpolated' needs icl_seed=INT >= 0, the seed"
+    with pytest.raises(
+        error, match=f"^{re.escape(message)}.*received {re.escape(repr(icl_seed))}$"
+    ):
+        OneHotReplayBuffer(
+            8, OBS_SPACE, gym.spaces.Box(0, 1, (2,)), store="interpolated", icl_seed=icl_seed
+        )
 
 
 N_STEP = {"n_steps": 2, "gamma": 0.9}

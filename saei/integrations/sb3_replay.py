@@ -261,10 +261,11 @@ class OneHotReplayBuffer(_OneHotRelabelling):
 
     Raises:
         TypeError: ``action_space`` is not a 1-D ``Box``; ``store="interpolated"``
-            without ``icl_seed``; or, in :meth:`add`,
+            without an int ``icl_seed``; or, in :meth:`add`,
             an info dict has no ``"task_action"`` (the env is not a surrogate env).
-        ValueError: the task space does not match ``action_space``; ``store`` is
-            not one of the two; or a task action is not in the task space.
+        ValueError: a negative ``icl_seed``; the task space does not match
+            ``action_space``; ``store`` is not one of the two; or a task action is
+            not in the task space.
 
     Example:
         >>> import saei
@@ -326,10 +327,17 @@ class OneHotReplayBuffer(_OneHotRelabelling):
         self.agent_actions: NDArray[Any] | None = None
         if self.store == "interpolated":
             self.agent_actions = np.zeros_like(self.actions)
-            if icl_seed is None:  # SB3 passes no seed to its buffers
-                raise TypeError(
-                    f"{type(self).__name__}: store='interpolated' needs icl_seed=INT, the seed "
-                    "of the interpolation weights (pass the model's seed in replay_buffer_kwargs)"
+            if isinstance(icl_seed, bool) or not isinstance(icl_seed, int) or icl_seed < 0:
+                # SB3 passes no seed to its buffers: the caller gives this one
+                error = (
+                    TypeError
+                    if isinstance(icl_seed, bool) or not isinstance(icl_seed, int)
+                    else ValueError
+                )
+                raise error(
+                    f"{type(self).__name__}: store='interpolated' needs icl_seed=INT >= 0, the "
+                    "seed of the interpolation weights (pass the model's seed in "
+                    f"replay_buffer_kwargs), received {icl_seed!r}"
                 )
             self.icl_rng = np.random.default_rng(icl_seed)
 
