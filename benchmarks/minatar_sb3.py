@@ -46,6 +46,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 import saei
 from agents.config import RMSPROP_ALPHA, RMSPROP_CENTERED, RMSPROP_EPS, minatar_overrides
 from agents.envs import make_task_env
+from agents.psadpg import NEAR_GREEDY
 from agents.schedules import LinearSchedule
 from saei.evaluation import EpisodePolicy, run_episodes
 from saei.integrations.sb3 import OneHotReplayBuffer, deploy
@@ -73,8 +74,10 @@ def with_variant(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
     >>> with_variant({"gamma": 0.99, "policy_kwargs": {"net_arch": [128]}},
     ...              {"gamma": 0.9, "policy_kwargs": {"ent_coef": 0.1}})
     {'gamma': 0.9, 'policy_kwargs': {'net_arch': [128], 'ent_coef': 0.1}}
+    >>> with_variant({"policy_kwargs": {"net_arch": [128]}}, {"policy_kwargs": None})
+    {'policy_kwargs': {'net_arch': [128]}}
     """
-    policy_kwargs = base.get("policy_kwargs", {}) | extra.get("policy_kwargs", {})
+    policy_kwargs = (base.get("policy_kwargs") or {}) | (extra.get("policy_kwargs") or {})
     return base | extra | {"policy_kwargs": policy_kwargs}
 
 
@@ -150,9 +153,9 @@ def resume(cls: Any, run: Path, env: gym.Env[Any, Any]) -> Any:
     return None
 
 
-#: metrics.csv's columns; a surrogate learner's runs add the two of PSADPG's diagnostics.
+#: metrics.csv's columns; a surrogate learner's runs add two diagnostics of how it sampled.
 COLUMNS = "step,episode,return,length"
-DIAGNOSTICS = ",policy_entropy,near_greedy_frac"
+DIAGNOSTICS = ",sampling_entropy,sampling_near_greedy_frac"
 
 
 class EpisodeLog(BaseCallback):
@@ -160,9 +163,10 @@ class EpisodeLog(BaseCallback):
 
     Where the file's header has :data:`DIAGNOSTICS`, the row also gets the
     episode's mean entropy (nats) of the probability vectors the surrogate env
-    sampled from (``info["action_probs"]``: the policy as it acted, noise
-    included) and the fraction of its steps whose largest probability exceeds
-    0.99, as PSADPG's runs report them.
+    sampled from (``info["action_probs"]``: the policy as it acted, its
+    exploration noise included) and the fraction of its steps whose largest
+    probability exceeds :data:`agents.psadpg.NEAR_GREEDY`. Not PSADPG's
+    ``policy_entropy``, which is mu(s)'s before its epsilon mixture.
     """
 
     def __init__(self, path: Path, episodes: int) -> None:
@@ -177,7 +181,7 @@ class EpisodeLog(BaseCallback):
             if self.diagnostics:
                 p = np.asarray(info["action_probs"], dtype=np.float64)
                 h = -float(np.sum(p * np.log(np.where(p > 0, p, 1.0))))
-                self.steps.setdefault(i, []).append((h, bool(p.max() > 0.99)))
+                self.steps.setdefault(i, []).append((h, bool(p.max() > NEAR_GREEDY)))
             if "episode" in info:
                 self.episodes += 1
                 ep = info["episode"]

@@ -266,7 +266,7 @@ def test_an_sb3_surrogate_run_resumes_through_its_checkpoint_with_its_replay(tmp
     assert load_from_pkl(tmp_path / "rl_model_replay_buffer_300_steps.pkl").size() == 300
     assert (tmp_path / "metrics.csv").read_text().startswith(rows)
     header, *episodes = (tmp_path / "metrics.csv").read_text().splitlines()
-    assert header == "step,episode,return,length,policy_entropy,near_greedy_frac"
+    assert header == "step,episode,return,length,sampling_entropy,sampling_near_greedy_frac"
     for row in episodes:  # Breakout's 3 actions: entropy in [0, log 3]
         h, greedy = map(float, row.split(",")[4:])
         assert 0 <= h <= np.log(3) + 1e-9 and 0 <= greedy <= 1
