@@ -122,7 +122,8 @@ LEARNERS |= {
         SCREEN_GAMES,
         probe=True,
     ),
-    # The entropy bonus at the alpha PSADPG's auto rule reached on Breakout (0.12 to 0.18).
+    # An entropy bonus in the actor's objective (not the target's, unlike PSADPG's), at about
+    # the alpha PSADPG's auto rule reached on Breakout (0.12 to 0.18)
     "sb3-td3-simplex-ent": Learner(
         "SB3 TD3 + SimplexTD3Policy (floor noise, ent_coef 0.15)",
         "sb3",
