@@ -91,6 +91,23 @@ def small_expected_pvalue(counts: np.ndarray, probs: np.ndarray) -> float:
     return min(1.0, 2.0 * min(p_rare, p_common))
 
 
+class Arms(gym.Env[np.ndarray, int]):
+    """A one-state env with ``Discrete(n, start)`` (or any given) actions; never terminates."""
+
+    observation_space = gym.spaces.Box(0.0, 1.0, (1,), np.float32)
+
+    def __init__(self, n: int | gym.Space[Any], start: int = 0) -> None:
+        self.action_space = gym.spaces.Discrete(n, start=start) if isinstance(n, int) else n
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action: int):
+        assert self.action_space.contains(action), action
+        return np.zeros(1, np.float32), 0.0, False, False, {}
+
+
 class SpaceEnv(gym.Env[np.ndarray, Any]):
     """An env with any action space: it checks every action and counts its steps.
 

@@ -19,24 +19,7 @@ from hypothesis.extra import numpy as hnp
 
 from saei import SurrogateLogitEnv, SurrogateProbabilityEnv, TaskPolicy
 from saei.vector import SurrogateLogitVectorEnv, SurrogateProbabilityVectorEnv
-
-
-class Arms(gym.Env[np.ndarray, int]):
-    """A one-state env with ``Discrete(n)`` (or any given) actions; never terminates."""
-
-    observation_space = gym.spaces.Box(0.0, 1.0, (1,), np.float32)
-
-    def __init__(self, n: int | gym.Space) -> None:
-        self.action_space = gym.spaces.Discrete(n) if isinstance(n, int) else n
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
-        return np.zeros(1, np.float32), {}
-
-    def step(self, action: int):
-        assert self.action_space.contains(action), action
-        return np.zeros(1, np.float32), 0.0, False, False, {}
-
+from tests.helpers import Arms
 
 MAPS: dict[str, tuple[Any, Any, dict[str, Any]]] = {
     "sum": (SurrogateProbabilityEnv, SurrogateProbabilityVectorEnv, {"normalization": "sum"}),

@@ -21,23 +21,14 @@ from saei.sampling import ActionSampler
 from saei.simplex import SimplexNormalization
 from saei.spaces import ActionLayout
 from saei.vector import SurrogateProbabilityVectorEnv
+from tests import helpers
 
 
-class Arms(gym.Env[np.ndarray, int]):
-    """One state, ``Discrete(n, start=-1)`` actions; never ends."""
-
-    observation_space = gym.spaces.Box(0.0, 1.0, (1,), np.float32)
+class Arms(helpers.Arms):
+    """``tests.helpers.Arms`` with ``Discrete(n, start=-1)``: the start offset on every path."""
 
     def __init__(self, n: int) -> None:
-        self.action_space = gym.spaces.Discrete(n, start=-1)
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
-        return np.zeros(1, np.float32), {}
-
-    def step(self, action: int):
-        assert self.action_space.contains(action), action
-        return np.zeros(1, np.float32), 0.0, False, False, {}
+        super().__init__(n, start=-1)
 
 
 def _steps(env: gym.Env, actions: list[Any]) -> list[tuple[int, np.ndarray]]:
