@@ -247,7 +247,9 @@ class PSADPG(Agent):
             features = functional_call(
                 encoder, submodule_params(params, critic, encoder), batch.obs
             )
-            q = functional_call(critic, params, (features, critic_action))
+            # tie_weights=False: torch restores an aliased submodule (the encoder, also
+            # critic.q.encoder) with the swapped-in tensors otherwise; the alias needs no tying.
+            q = functional_call(critic, params, (features, critic_action), tie_weights=False)
             loss = (
                 td_loss(q, target.expand_as(q), huber).sum(0) if twin else td_loss(q, target, huber)
             )

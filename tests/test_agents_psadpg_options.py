@@ -42,6 +42,27 @@ def test_the_expected_critic_is_linear_in_p_on_vectors_and_frames(space):
         )
 
 
+@pytest.mark.parametrize(
+    "critic, twin",
+    [("concat", False), ("expected", False), ("expected", True), ("concat", True)],
+    ids=["concat", "expected", "expected-twin", "concat-twin"],
+)
+def test_every_critic_keeps_learning_on_frames_through_its_shared_encoder(critic, twin):
+    # The encoder is one module under two names; updates must keep training that one module.
+    agent = PSADPG(PSADPGConfig(critic=critic, twin_critics=twin, lr=1e-3), [0], MINATAR_FRAMES, 3)
+    g = torch.Generator().manual_seed(0)
+    obs = (torch.rand(1, 8, *MINATAR_FRAMES.shape, generator=g) < 0.2).float()
+    action = torch.eye(3)[torch.randint(0, 3, (1, 8), generator=g)]
+    ones = torch.ones(1, 8)
+    batch = Batch(obs, action, torch.rand(1, 8, generator=g), obs.flip(1), 0 * ones, 0.9 * ones)
+    conv = agent.critic.encoder.conv.convs[0].weight
+    before = conv.detach().clone()
+    for _ in range(3):
+        agent.update(batch)
+    assert agent.critic.encoder.conv.convs[0].weight is conv  # still the optimiser's parameter
+    assert not torch.equal(conv.detach(), before)
+
+
 def test_twin_critics_train_both_heads_on_the_minimum_of_their_targets():
     agent = PSADPG(PSADPGConfig(critic="expected", twin_critics=True, lr=1e-12), [0], SPACE, 3)
     batch = _batch(1, 5, 3)
