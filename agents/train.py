@@ -1,28 +1,18 @@
 """``saei-train ALGO [--env ID] [--seed S | --seeds S ...] [--total-steps N] ...``
 
-``ALGO`` is one of :data:`agents.config.REGISTRY` (``psadpg``, ``dqn``).
+``ALGO`` is a name of :data:`agents.config.REGISTRY`. Every config field is a flag (``--lr``,
+``--n-step``, ...); Atari and MinAtar ids get their own defaults unless a flag sets the value.
+With no flags: PSADPG on Acrobot-v1 for 200000 steps into ``runs/psadpg-Acrobot-v1-seed0``
+(``metrics.csv``, ``summary.json``, ``checkpoint.pt``, ``learning_curve.png`` with matplotlib).
 
-With no flags: PSADPG on Acrobot-v1 with the paper's settings for 200000 steps,
-into ``runs/psadpg-Acrobot-v1-seed0`` (``metrics.csv``, ``summary.json``,
-``checkpoint.pt`` and, with matplotlib, ``learning_curve.png``). Every field of
-:mod:`agents.config` is a flag (``--lr``, ``--n-step``, ...); on Atari and
-MinAtar ids their own defaults apply unless a flag sets the value.
+``--seeds 0 1 2`` trains the seeds batched in one process (:mod:`agents.loop`), each into
+``runs/ALGO-ENV-seedS`` (``DIR/ALGO-ENV-seedS`` with ``--out DIR``; with ``--seed``, ``--out``
+is the run directory), and draws them together into ``runs/ALGO-ENV.png``. ``--resume``
+continues with the checkpoints' settings (``--total-steps`` extends them), ``--overwrite``
+replaces a run, ``--tensorboard DIR`` also logs to ``DIR/<run name>``.
 
-``--seeds 0 1 2 3 4`` trains five agents in one process, batched (see
-:mod:`agents.loop`), into ``runs/ALGO-ENV-seedS`` each (``DIR/ALGO-ENV-seedS``
-with ``--out DIR``; with ``--seed``, ``--out DIR`` is the run directory itself;
-an empty ``--out`` is refused: say ``--out .``). The seeds' learning curve
-together goes to ``runs/ALGO-ENV.png`` where matplotlib is installed.
-``--tensorboard DIR`` also logs to ``DIR/<run name>``; it is refused before any
-run directory is touched if TensorBoard is missing or ``DIR`` cannot be created.
-
-``--resume`` continues the runs with their checkpoints' settings (``--env``,
-``--seed(s)`` and ``--out`` find them, ``--total-steps`` extends them);
-``--overwrite`` replaces a run already in the directory.
-
-Exit status: 0 done, 2 bad input (one line on stderr, nothing created or
-overwritten), 130/143 interrupted by SIGINT/SIGTERM (checkpoint saved; a
-Ctrl-C before training starts also ends with one line and 130).
+Exit status: 0 done, 2 bad input (one line on stderr, nothing created or overwritten), 130/143
+interrupted by SIGINT/SIGTERM (checkpoint saved; a Ctrl-C before training starts: one line, 130).
 """
 
 from __future__ import annotations
@@ -31,67 +21,39 @@ import argparse
 import dataclasses
 import os
 import signal
-import stat
 import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
 from agents.checkpoint import CheckpointError
 from agents.config import (
-    CRITICS,
-    LOSSES,
-    OPTIMIZERS,
     REGISTRY,
-    STORES,
     ConfigError,
     atari_overrides,
     check_seeds,
-    config_fields,
+    literal_choices,
     make_config,
     minatar_overrides,
     run_name,
 )
-from agents.envs import (
-    ActionSpaceError,
-    EnvSpecError,
-    ObservationSpaceError,
-    is_atari,
-    is_minatar,
-)
-from agents.loop import (
-    AUTO_COMPILE_UPDATES,
-    COMPILE_MODES,
-    DEVICES,
-    DeviceError,
-    Interrupted,
-    Trainer,
-)
+from agents.envs import ActionSpaceError, EnvSpecError, ObservationSpaceError, is_atari, is_minatar
+from agents.loop import COMPILE_MODES, DEVICES, DeviceError, Interrupted, Trainer
+from agents.plot import PlotError, plot_runs
 from agents.rundir import RunDirError, os_error_reason, unwritable_reason
 
-_CHOICES = {"critic": CRITICS, "store": STORES, "loss": LOSSES, "optimizer": OPTIMIZERS}
-_SHORT = {"env_id": "--env"}
 #: What bad input raises; anything else is a bug and keeps its traceback.
-INPUT_ERRORS = (
-    ConfigError,
-    EnvSpecError,
-    ActionSpaceError,
-    ObservationSpaceError,
-    CheckpointError,
-    RunDirError,
-    DeviceError,
-)
+INPUT_ERRORS: tuple[type[Exception], ...] = (ConfigError, EnvSpecError, ActionSpaceError)
+INPUT_ERRORS += (ObservationSpaceError, CheckpointError, RunDirError, DeviceError)
 
 
 def _flag(name: str) -> str:
-    return _SHORT.get(name, "--" + name.replace("_", "-"))
+    return "--env" if name == "env_id" else "--" + name.replace("_", "-")
 
 
 def _bool(text: str) -> bool:
-    low = text.lower()
-    if low in ("1", "true", "yes", "on"):
-        return True
-    if low in ("0", "false", "no", "off"):
-        return False
+    """``--double true`` (argparse's ``BooleanOptionalAction`` takes only ``--no-double``)."""
+    if text.lower() in ("1", "true", "yes", "on", "0", "false", "no", "off"):
+        return text.lower() in ("1", "true", "yes", "on")
     raise argparse.ArgumentTypeError(f"expected true/false, got {text!r}")
 
 
@@ -129,17 +91,11 @@ def build_parser() -> argparse.ArgumentParser:
         mode.add_argument("--overwrite", action="store_true", help="replace runs already there")
         p.add_argument("--no-progress", action="store_true", help="no progress bar")
         p.add_argument("--device", choices=DEVICES, help="default cpu; auto: CUDA if available")
-        p.add_argument(
-            "--compile",
-            choices=COMPILE_MODES,
-            help="torch.compile the whole update as one graph or the optimiser steps; "
-            f"default auto: the update, for runs of {AUTO_COMPILE_UPDATES} updates or more",
-        )
-        p.add_argument(
-            "--tensorboard", type=_path, help="also log to TensorBoard in this directory"
-        )
-        defaults = make_config(algo)
-        for f in config_fields(algo):
+        auto = "default auto: the whole update as one graph on long runs"
+        p.add_argument("--compile", choices=COMPILE_MODES, help=f"torch.compile; {auto}")
+        p.add_argument("--tensorboard", type=_path, help="also log to TensorBoard here")
+        defaults, choices = make_config(algo), literal_choices(REGISTRY[algo].config)
+        for f in dataclasses.fields(defaults):
             default = getattr(defaults, f.name)
             switch = isinstance(default, bool)  # --twin-critics alone means true
             target = p if f.name != "seed" else p.add_mutually_exclusive_group()
@@ -149,8 +105,8 @@ def build_parser() -> argparse.ArgumentParser:
                 type=_bool if switch else type(default),
                 nargs="?" if switch else None,
                 const=True if switch else None,
-                choices=_CHOICES.get(f.name),
-                metavar="BOOL" if switch else None if f.name in _CHOICES else f.name.upper(),
+                choices=choices.get(f.name),
+                metavar="BOOL" if switch else None if f.name in choices else f.name.upper(),
                 help=f"default {default}",
             )
             if f.name == "seed":
@@ -170,79 +126,26 @@ def default_out(algo: str, env_id: str, seed: int, parent: Path = Path("runs")) 
     return parent / run_name(algo, env_id, seed)
 
 
-def run_dirs(algo: str, env_id: str, seeds: list[int], out: Path | None, many: bool) -> list[Path]:
-    """Where each seed's run goes: ``--out`` itself for one ``--seed``, else one per seed.
-
-    Example:
-        >>> [p.as_posix() for p in run_dirs("dqn", "CartPole-v1", [0, 1], Path("x"), many=True)]
-        ['x/dqn-CartPole-v1-seed0', 'x/dqn-CartPole-v1-seed1']
-        >>> run_dirs("dqn", "CartPole-v1", [3], Path("x"), many=False)
-        [PosixPath('x')]
-    """
-    if not many and out is not None:
-        return [out]
-    return [default_out(algo, env_id, s, out or Path("runs")) for s in seeds]
-
-
-def write_learning_curve(dirs: list[Path], path: Path) -> Path | None:
-    """Draw the runs in ``dirs`` into ``path`` (skipped without matplotlib or episodes).
-
-    Example:
-        >>> write_learning_curve([Path("no/such/run")], Path("x.png")) is None
-        True
-    """
-    try:
-        import matplotlib  # noqa: F401
-
-        from agents.plot import PlotError, plot_runs
-    except ImportError:
-        return None
+def _write_learning_curve(dirs: list[Path], path: Path) -> bool:
+    """Draw the runs in ``dirs`` into ``path``; False if not drawn (no matplotlib, no episode)."""
     try:
         plot_runs(dirs, path, title=path.stem)
     except PlotError:
-        return None
-    return path
-
-
-def _stat(path: Path) -> os.stat_result | None:
-    try:
-        return path.stat()
-    except FileNotFoundError:
-        return None
-
-
-def _uncreatable(path: Path) -> str | None:
-    """Why the directory ``path`` could not be created and written to, or None; creates nothing.
-
-    Each name to be created is held to its file system's ``NAME_MAX`` (below a
-    directory that does not exist yet, ``stat`` says only "no such file").
-    """
-    missing, where = [], path.absolute()
-    try:
-        while (st := _stat(where)) is None:
-            missing.append(where.name)
-            where = where.parent
-        name_max = os.pathconf(where, "PC_NAME_MAX")
-    except OSError as exc:  # a name too long, a file in the way, a loop of links, ...
-        return os_error_reason(exc)
-    if not stat.S_ISDIR(st.st_mode):
-        return f"{where} is a file, not a directory"
-    if any(len(os.fsencode(name)) > name_max for name in missing):
-        return f"a name in it is longer than the {name_max} bytes its file system allows"
-    return unwritable_reason(where)
+        return False
+    return True
 
 
 def check_tensorboard(path: Path) -> None:
     """Refuse ``--tensorboard DIR`` (no TensorBoard, ``DIR`` not creatable) before any run starts.
 
-    Raises:
-        ConfigError: one line naming what is wrong.
+    Creates nothing. Below a directory that does not exist yet the OS says only "no such file",
+    so each name to be created is held to its file system's ``NAME_MAX``.
 
     Example:
         >>> check_tensorboard(Path("no/such/" + "x" * 300))
         Traceback (most recent call last):
         ...
-        agents.config.ConfigError: --tensorboard no/such/xx...x: a name in it is longer than ...
+        agents.config.ConfigError: --tensorboard no/such/xx...x: a name in it is too long: ...
     """
     try:
         import torch.utils.tensorboard  # noqa: F401
@@ -250,7 +153,20 @@ def check_tensorboard(path: Path) -> None:
         raise ConfigError(
             f'--tensorboard needs TensorBoard: pip install -e ".[tensorboard]" ({exc})'
         ) from None
-    why = _uncreatable(path)
+    missing, where = [], path.absolute()
+    try:
+        while not os.path.lexists(where):
+            missing.append(where.name)
+            where = where.parent
+        name_max = os.pathconf(where, "PC_NAME_MAX")
+        if not where.is_dir():
+            why: str | None = f"{where} is a file, not a directory"
+        elif any(len(os.fsencode(name)) > name_max for name in missing):
+            why = f"a name in it is too long: longer than the {name_max} bytes of its file system"
+        else:
+            why = unwritable_reason(where)
+    except OSError as exc:  # a name too long, a loop of links, ...
+        why = os_error_reason(exc)
     if why is not None:
         raise ConfigError(f"--tensorboard {path}: {why}")
 
@@ -265,7 +181,7 @@ def resolve_config(algo: str, given: dict[str, Any]) -> Any:
         >>> cfg.optimizer, cfg.hidden, cfg.lr
         ('rmsprop', 128, 0.001)
     """
-    names = {f.name for f in dataclasses.fields(make_config(algo))}
+    names = {f.name for f in dataclasses.fields(REGISTRY[algo].config)}
     overrides = {k: v for k, v in given.items() if k in names}
     env_id = overrides.get("env_id", "Acrobot-v1")
     base: dict[str, Any] = (
@@ -288,7 +204,10 @@ def _prepare(algo: str, args: dict[str, Any]) -> tuple[Trainer, list[Path]]:
     seeds = args.pop("seeds") if many else [args.pop("seed", 0)]
     check_seeds(seeds)
     env_id = args.get("env_id", "Acrobot-v1")
-    dirs = run_dirs(algo, env_id, seeds, out, many)
+    if out is not None and not many:
+        dirs = [out]
+    else:
+        dirs = [default_out(algo, env_id, s, out or Path("runs")) for s in seeds]
     cfg = None if resume else resolve_config(algo, {**args, "seed": seeds[0]})
     if options["tensorboard"] is not None:
         check_tensorboard(options["tensorboard"])
@@ -331,12 +250,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"saei-train: {exc}; continue with the same command and --resume", file=sys.stderr)
         return 128 + exc.signum
     for d in dirs:
-        write_learning_curve([d], d / "learning_curve.png")
-    if len(dirs) > 1:
-        s = summaries[0]
-        combined = dirs[0].parent / f"{algo}-{s['env_id'].replace('/', '-')}.png"
-        if write_learning_curve(dirs, combined) is not None:
-            print(f"learning curve of all seeds -> {combined}")
+        _write_learning_curve([d], d / "learning_curve.png")
+    combined = dirs[0].parent / f"{algo}-{summaries[0]['env_id'].replace('/', '-')}.png"
+    if len(dirs) > 1 and _write_learning_curve(dirs, combined):
+        print(f"learning curve of all seeds -> {combined}")
     for s, d in zip(summaries, dirs, strict=True):
         mean = s["final_mean_return_100"]
         print(
