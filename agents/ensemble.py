@@ -1,16 +1,12 @@
 """Layers with a leading seed axis: K independent networks held in one set of tensors.
 
-Every parameter of an ensemble layer has shape ``(K, ...)``: slice ``k`` is
-the network of seed ``k``, initialised from that seed's own generator exactly
-as if it were trained alone. Inputs are ``(K, batch, features)``, so one batched
-matmul or grouped convolution runs all K networks; a loss summed over seeds
-gives each slice exactly the gradient of its own loss, and Adam, being
-elementwise, keeps the seeds independent (gradient clipping is done per seed by
-:func:`clip_grad_norm_per_seed`).
-
-Checkpoints are per seed (:func:`seed_slice`, :func:`stack_seeds`): every tensor
-of rank >= 1 in a module's or optimiser's state dict has the seed axis first
-(0-d ones, such as Adam's step count, are shared).
+Slice ``k`` of every parameter ``(K, ...)`` is seed ``k``'s network, initialised from
+its own generator as if it were trained alone. Inputs are ``(K, B, ...)``: one batched
+matmul or grouped convolution runs all K, a loss summed over seeds gives each slice its
+own gradient, and elementwise optimisers keep the seeds independent. In a module's or
+optimiser's state dict every tensor of rank >= 1 has the seed axis first (0-d ones, such
+as Adam's step count, are shared); :func:`seed_slice` and :func:`stack_seeds` split and
+join them.
 """
 
 from __future__ import annotations
@@ -24,11 +20,12 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+#: One initialisation generator per seed (:func:`torch_generator`), consumed in construction order.
+Generators = Sequence[torch.Generator]
+
 
 def torch_generator(seed: int, stream: int) -> torch.Generator:
     """A CPU generator for stream ``stream`` of ``seed`` (e.g. 0: actor, 1: critic).
-
-    Streams of one seed and equal streams of other seeds never coincide.
 
     Example:
         >>> a = torch.rand(2, generator=torch_generator(0, 1))
@@ -39,20 +36,15 @@ def torch_generator(seed: int, stream: int) -> torch.Generator:
     return torch.Generator().manual_seed(int(state[0]) << 32 | int(state[1]))
 
 
-def _uniform(gens: Sequence[torch.Generator], shape: tuple[int, ...], bound: float) -> torch.Tensor:
-    """One U(-bound, bound) draw of ``shape`` per generator, stacked on a new first axis."""
+def _uniform(gens: Generators, shape: tuple[int, ...], bound: float) -> torch.Tensor:
     return torch.stack([(torch.rand(shape, generator=g) * 2 - 1) * bound for g in gens])
 
 
 class EnsembleLinear(nn.Module):
-    """K fully connected layers: ``(K, B, in) -> (K, B, out)``.
-
-    Initialised like ``torch.nn.Linear``, each slice from its own generator
-    (``gens``, one per seed, consumed in construction order).
+    """K fully connected layers ``(K, B, in) -> (K, B, out)``, initialised like ``nn.Linear``.
 
     Example:
-        >>> gens = [torch_generator(s, 0) for s in (0, 1)]
-        >>> layer = EnsembleLinear(gens, 3, 4)
+        >>> layer = EnsembleLinear([torch_generator(s, 0) for s in (0, 1)], 3, 4)
         >>> layer(torch.zeros(2, 5, 3)).shape
         torch.Size([2, 5, 4])
         >>> alone = EnsembleLinear([torch_generator(1, 0)], 3, 4)
@@ -60,7 +52,7 @@ class EnsembleLinear(nn.Module):
         True
     """
 
-    def __init__(self, gens: Sequence[torch.Generator], in_features: int, out_features: int):
+    def __init__(self, gens: Generators, in_features: int, out_features: int):
         super().__init__()
         bound = 1.0 / math.sqrt(in_features)
         self.weight = nn.Parameter(_uniform(gens, (in_features, out_features), bound))
@@ -71,11 +63,9 @@ class EnsembleLinear(nn.Module):
 
 
 class EnsembleConv2d(nn.Module):
-    """K convolutions as one grouped convolution over seed-major channels.
+    """K convolutions, initialised like ``nn.Conv2d``, as one grouped convolution.
 
-    Works on the layout ``(B, K * C, H, W)`` (seed k's channels are block k),
-    which :class:`EnsembleConvStack` converts to and from; channels are per seed.
-    Initialised like ``torch.nn.Conv2d``.
+    Works on ``(B, K * C, H, W)``: seed k's channels are block k.
 
     Example:
         >>> conv = EnsembleConv2d([torch_generator(s, 0) for s in (0, 1)], 4, 8, 3)
@@ -84,20 +74,15 @@ class EnsembleConv2d(nn.Module):
     """
 
     def __init__(
-        self,
-        gens: Sequence[torch.Generator],
-        in_channels: int,
-        out_channels: int,
-        kernel_size: int,
-        stride: int = 1,
+        self, gens: Generators, in_channels: int, out_channels: int, kernel: int, stride: int = 1
     ) -> None:
         super().__init__()
-        bound = 1.0 / math.sqrt(in_channels * kernel_size * kernel_size)
-        shape = (out_channels, in_channels, kernel_size, kernel_size)
-        self.weight = nn.Parameter(_uniform(gens, shape, bound))
+        bound = 1.0 / math.sqrt(in_channels * kernel * kernel)
+        self.weight = nn.Parameter(
+            _uniform(gens, (out_channels, in_channels, kernel, kernel), bound)
+        )
         self.bias = nn.Parameter(_uniform(gens, (out_channels,), bound))
-        self.k = len(gens)
-        self.stride = stride
+        self.k, self.stride = len(gens), stride
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return F.conv2d(
@@ -106,10 +91,7 @@ class EnsembleConv2d(nn.Module):
 
 
 class EnsembleConvStack(nn.Module):
-    """ReLU convolutions then flatten: ``(K, B, C, H, W) -> (K, B, features)``.
-
-    Args:
-        layers: ``(out_channels, kernel_size, stride)`` per layer.
+    """ReLU convolutions, ``(out_channels, kernel, stride)`` each, then flatten: ``(K, B, F)``.
 
     Example:
         >>> stack = EnsembleConvStack([torch_generator(0, 0)], 4, [(16, 3, 1)])
@@ -117,18 +99,12 @@ class EnsembleConvStack(nn.Module):
         torch.Size([1, 2, 1024])
     """
 
-    def __init__(
-        self,
-        gens: Sequence[torch.Generator],
-        in_channels: int,
-        layers: Sequence[tuple[int, int, int]],
-    ) -> None:
+    def __init__(self, gens: Generators, channels: int, layers: Sequence[tuple[int, int, int]]):
         super().__init__()
-        convs = []
-        for out_channels, kernel, stride in layers:
-            convs.append(EnsembleConv2d(gens, in_channels, out_channels, kernel, stride))
-            in_channels = out_channels
-        self.convs = nn.ModuleList(convs)
+        self.convs = nn.ModuleList()
+        for out, kernel, stride in layers:
+            self.convs.append(EnsembleConv2d(gens, channels, out, kernel, stride))
+            channels = out
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         k, b = x.shape[:2]
@@ -141,10 +117,10 @@ class EnsembleConvStack(nn.Module):
 def clip_grad_norm_per_seed(
     grads: Sequence[torch.Tensor], max_norm: float
 ) -> tuple[list[torch.Tensor], torch.Tensor]:
-    """Each seed's gradient clipped to norm ``max_norm`` (as ``clip_grad_norm_`` does per network).
+    """Each seed's gradient clipped to norm ``max_norm``; also returns the norms before, ``(K,)``.
 
-    Returns:
-        The clipped gradients (new tensors) and the norms before clipping, shape ``(K,)``.
+    ``torch.nn.utils.clip_grad_norm_`` takes one norm over all the tensors; here each
+    seed's slice is one network.
 
     Example:
         >>> grads = [torch.tensor([[3.0, 4.0, 0.0], [0.3, 0.4, 0.0]])]
@@ -161,10 +137,9 @@ def seed_slice(state: Any, k: int) -> Any:
     """Seed ``k``'s part of a (nested) state dict: rank >= 1 tensors sliced to ``[k:k+1]``.
 
     Example:
-        >>> s = {"w": torch.arange(6.0).view(3, 2), "step": torch.tensor(7.0), "lr": 0.1}
-        >>> part = seed_slice(s, 1)
-        >>> part["w"].tolist(), float(part["step"]), part["lr"]
-        ([[2.0, 3.0]], 7.0, 0.1)
+        >>> part = seed_slice({"w": torch.arange(6.0).view(3, 2), "step": torch.tensor(7.0)}, 1)
+        >>> part["w"].tolist(), float(part["step"])
+        ([[2.0, 3.0]], 7.0)
     """
     if isinstance(state, torch.Tensor):
         return state[k : k + 1].clone() if state.dim() else state.clone()
@@ -176,17 +151,11 @@ def seed_slice(state: Any, k: int) -> Any:
 
 
 def stack_seeds(states: Sequence[Any]) -> Any:
-    """Inverse of :func:`seed_slice`: concatenate per-seed states along the seed axis.
-
-    Everything that is not a rank >= 1 tensor must be equal across seeds.
-
-    Raises:
-        ValueError: the states differ in structure or in a shared value.
+    """Inverse of :func:`seed_slice`; all but rank >= 1 tensors must agree, else ``ValueError``.
 
     Example:
         >>> a = {"w": torch.zeros(1, 2), "step": torch.tensor(3.0)}
-        >>> b = {"w": torch.ones(1, 2), "step": torch.tensor(3.0)}
-        >>> stack_seeds([a, b])["w"].tolist()
+        >>> stack_seeds([a, {"w": torch.ones(1, 2), "step": torch.tensor(3.0)}])["w"].tolist()
         [[0.0, 0.0], [1.0, 1.0]]
     """
     first = states[0]
@@ -205,14 +174,3 @@ def stack_seeds(states: Sequence[Any]) -> Any:
     if any(s != first for s in states):
         raise ValueError(f"seeds disagree on a shared value: {list(states)}")
     return first
-
-
-__all__ = [
-    "EnsembleConv2d",
-    "EnsembleConvStack",
-    "EnsembleLinear",
-    "clip_grad_norm_per_seed",
-    "seed_slice",
-    "stack_seeds",
-    "torch_generator",
-]

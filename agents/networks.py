@@ -1,28 +1,23 @@
-"""Networks for K seeds at once: encoders, the softmax actor, the critics Q(s, p), q(s).
+"""Networks for K seeds at once (:mod:`agents.ensemble` layers): encoders, actor, critics.
 
-Every module is built from :mod:`agents.ensemble` layers, so inputs and
-outputs carry a leading seed axis ``(K, B, ...)``. Each module is an *encoder*
-(flatten for vectors; for frame stacks ``(C, H, W)`` a ReLU conv stack, uint8
-frames scaled by 1/255 inside it) followed by the paper's fully connected
-layers (tanh for vectors, ReLU for frames).
+An *encoder* flattens vectors or runs a ReLU conv stack over ``(C, H, W)`` frames
+(uint8 scaled by 1/255); the paper's fully connected layers follow (tanh for vectors,
+ReLU for frames). PSADPG's critics Q(s, p), by name (:func:`make_critic`):
 
-Critics Q(s, p) for PSADPG, selected by name in :func:`make_critic`:
+- ``expected``: Q(s, p) = p . q(s), the surrogate Q of the theorem: linear in p,
+  Q(s, one_hot(a)) is the task Q-value and dQ/dp = q(s).
+- ``concat``: the paper's state embedding concatenated with p and merged by a fully
+  connected layer, *with a nonlinearity after the merge*.
+- ``concat-linear``: the paper's words read literally ("linearly merged"), which collapse
+  to Q(s, p) = f(s) + c . p, the same dQ/dp in every state; kept to show that defect.
 
-- ``expected``: Q(s, p) = p . q(s), the surrogate Q-function of the theorem:
-  linear in p, Q(s, one_hot(a)) is the task Q-value and dQ/dp = q(s).
-- ``concat``: the paper's architecture, the state embedding concatenated with p
-  and merged by a fully connected layer, *with a nonlinearity after the merge*.
-- ``concat-linear``: the paper's words read literally ("linearly merged"), which
-  collapse to Q(s, p) = f(s) + c . p: dQ/dp is the same in every state. Kept
-  only so the tests can show that defect.
-
-The critic (and DQN's q-network) owns the encoder; PSADPG's actor reads the
-critic's encoder output with gradients stopped, as DrQ and SAC-AE do.
+The critic (and DQN's q-network) owns the encoder; PSADPG's actor reads its output with
+gradients stopped, as DrQ and SAC-AE do.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -32,12 +27,17 @@ from torch import nn
 from torch.nn import functional as F
 
 from agents.config import CRITICS
-from agents.ensemble import EnsembleConvStack, EnsembleLinear
+from agents.ensemble import EnsembleConvStack, EnsembleLinear, Generators
 from agents.envs import ObservationSpaceError
 
 #: Conv layers ``(out_channels, kernel, stride)`` by frame size.
 NATURE_CONV = ((32, 8, 4), (64, 4, 2), (64, 3, 1))
 MINATAR_CONV = ((16, 3, 1),)
+ACTIVATIONS: dict[str | None, Callable[[torch.Tensor], torch.Tensor]] = {
+    "tanh": torch.tanh,
+    "relu": F.relu,
+    None: lambda x: x,
+}
 
 
 def is_image_space(space: gym.Space[Any]) -> bool:
@@ -46,8 +46,6 @@ def is_image_space(space: gym.Space[Any]) -> bool:
     Example:
         >>> is_image_space(gym.spaces.Box(0, 255, (4, 84, 84), np.uint8))
         True
-        >>> is_image_space(gym.spaces.Box(-1, 1, (6,), np.float32))
-        False
     """
     return isinstance(space, gym.spaces.Box) and len(space.shape) == 3
 
@@ -63,30 +61,27 @@ def conv_layers(frame_shape: Sequence[int]) -> tuple[tuple[int, int, int], ...]:
 
 
 class Encoder(nn.Module):
-    """Observation -> features: flatten (vectors) or a ReLU conv stack (frames).
-
-    Args:
-        gens: one generator per seed.
-        obs_space: the (single-seed) observation ``Box``; a 3-D one is a frame stack.
+    """Observation ``Box`` -> features: flatten (vectors) or a ReLU conv stack (frames).
 
     Raises:
-        ObservationSpaceError: (a ``TypeError``) ``obs_space`` is not a ``Box``,
-            or its frames are smaller than the conv encoder's kernels.
+        ObservationSpaceError: (a ``TypeError``) not a ``Box``, or frames smaller than a kernel.
 
     Example:
-        >>> from agents.ensemble import torch_generator
-        >>> enc = Encoder([torch_generator(0, 0)], gym.spaces.Box(0, 255, (4, 84, 84), np.uint8))
-        >>> enc.out_dim, enc(torch.zeros(1, 2, 4, 84, 84, dtype=torch.uint8)).shape
-        (3136, torch.Size([1, 2, 3136]))
+        >>> enc = Encoder([torch.Generator()], gym.spaces.Box(0, 255, (4, 84, 84), np.uint8))
+        >>> enc.out_dim, enc.activation, enc(torch.zeros(1, 2, 4, 84, 84)).shape
+        (3136, 'relu', torch.Size([1, 2, 3136]))
     """
 
-    def __init__(self, gens: Sequence[torch.Generator], obs_space: gym.Space[Any]) -> None:
+    def __init__(self, gens: Generators, obs_space: gym.Space[Any]) -> None:
         super().__init__()
         if not isinstance(obs_space, gym.spaces.Box):
             raise ObservationSpaceError(f"expected a Box observation space, got {obs_space}")
         self.image = is_image_space(obs_space)
+        #: The activation of the fully connected layers that read these features.
+        self.activation = "relu" if self.image else "tanh"
         self.scale = 1.0 / 255.0 if obs_space.dtype == np.uint8 else 1.0
         self.conv: EnsembleConvStack | None = None
+        self.out_dim = int(np.prod(obs_space.shape))
         if self.image:
             channels, *frame = obs_space.shape
             layers = conv_layers(frame)
@@ -99,90 +94,72 @@ class Encoder(nn.Module):
                 frame = [(size - kernel) // stride + 1 for size in frame]
             self.conv = EnsembleConvStack(gens, channels, layers)
             self.out_dim = layers[-1][0] * int(np.prod(frame))
-        else:
-            self.out_dim = int(np.prod(obs_space.shape))
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        k, b = obs.shape[:2]
         x = obs.to(torch.float32)
         if self.conv is None:
-            return x.reshape(k, b, -1)
+            return x.reshape(*obs.shape[:2], -1)
         features: torch.Tensor = self.conv(x * self.scale if self.scale != 1.0 else x)
         return features
-
-
-def _activation(name: str | None, x: torch.Tensor) -> torch.Tensor:
-    if name == "tanh":
-        return torch.tanh(x)
-    if name == "relu":
-        return F.relu(x)
-    return x
 
 
 class Actor(nn.Module):
     """Deterministic surrogate policy mu(s): features -> hidden -> n logits -> softmax.
 
     Example:
-        >>> from agents.ensemble import torch_generator
-        >>> actor = Actor([torch_generator(0, 0)], 6, 64, 3, "tanh")
-        >>> p = actor(torch.zeros(1, 2, 6))
+        >>> p = Actor([torch.Generator()], 6, 64, 3, "tanh")(torch.zeros(1, 2, 6))
         >>> p.shape, bool(torch.allclose(p.sum(-1), torch.ones(1, 2)))
         (torch.Size([1, 2, 3]), True)
     """
 
-    def __init__(
-        self,
-        gens: Sequence[torch.Generator],
-        in_dim: int,
-        hidden: int,
-        n_actions: int,
-        activation: str,
-    ) -> None:
+    def __init__(self, gens: Generators, in_dim: int, hidden: int, n_actions: int, activation: str):
         super().__init__()
         self.fc = EnsembleLinear(gens, in_dim, hidden)
         self.head = EnsembleLinear(gens, hidden, n_actions)
         self.activation = activation
 
-    def logits(self, features: torch.Tensor) -> torch.Tensor:
-        logits: torch.Tensor = self.head(_activation(self.activation, self.fc(features)))
-        return logits
-
     def forward(self, features: torch.Tensor) -> torch.Tensor:
-        return torch.softmax(self.logits(features), dim=-1)
+        logits = self.head(ACTIVATIONS[self.activation](self.fc(features)))
+        return torch.softmax(logits, dim=-1)
 
 
-class QNetwork(nn.Module):
+class _Torso(nn.Module):
+    """An encoder and the fully connected layer after it (the networks' shared start)."""
+
+    def __init__(self, gens: Generators, obs_space: gym.Space[Any], hidden: int) -> None:
+        super().__init__()
+        self.encoder = Encoder(gens, obs_space)
+        self.fc = EnsembleLinear(gens, self.encoder.out_dim, hidden)
+
+    def embed(self, features: torch.Tensor) -> torch.Tensor:
+        return ACTIVATIONS[self.encoder.activation](self.fc(features))
+
+
+class QNetwork(_Torso):
     """DQN's q(s): encoder -> hidden -> one output per action, optionally dueling.
 
     Example:
-        >>> from agents.ensemble import torch_generator
-        >>> space = gym.spaces.Box(-1, 1, (6,), np.float32)
-        >>> net = QNetwork([torch_generator(0, 0)], space, 64, 3, dueling=True)
+        >>> net = QNetwork([torch.Generator()], gym.spaces.Box(-1, 1, (6,)), 64, 3, dueling=True)
         >>> net(torch.zeros(1, 5, 6)).shape
         torch.Size([1, 5, 3])
     """
 
     def __init__(
         self,
-        gens: Sequence[torch.Generator],
+        gens: Generators,
         obs_space: gym.Space[Any],
         hidden: int,
         n_actions: int,
         dueling: bool = False,
     ) -> None:
-        super().__init__()
-        self.encoder = Encoder(gens, obs_space)
-        self.activation = "relu" if self.encoder.image else "tanh"
-        self.fc = EnsembleLinear(gens, self.encoder.out_dim, hidden)
+        super().__init__(gens, obs_space, hidden)
         self.head = EnsembleLinear(gens, hidden, n_actions)
         self.value = EnsembleLinear(gens, hidden, 1) if dueling else None
 
     def from_features(self, features: torch.Tensor) -> torch.Tensor:
-        h = _activation(self.activation, self.fc(features))
+        h = self.embed(features)
         q: torch.Tensor = self.head(h)
-        if self.value is not None:
-            q = self.value(h) + q - q.mean(dim=-1, keepdim=True)
-        return q
+        return q if self.value is None else self.value(h) + q - q.mean(dim=-1, keepdim=True)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.from_features(self.encoder(obs))
@@ -192,22 +169,14 @@ class ExpectedCritic(nn.Module):
     """Q(s, p) = p . q(s): the surrogate Q of the theorem.
 
     Example:
-        >>> from agents.ensemble import torch_generator
-        >>> critic = ExpectedCritic([torch_generator(0, 1)], gym.spaces.Box(-1, 1, (6,)), 64, 3)
-        >>> f = critic.encoder(torch.randn(1, 4, 6))
-        >>> onehot = torch.eye(3)[[0, 1, 2, 0]].unsqueeze(0)
+        >>> critic = ExpectedCritic([torch.Generator()], gym.spaces.Box(-1, 1, (6,)), 64, 3)
+        >>> f, onehot = critic.encoder(torch.randn(1, 4, 6)), torch.eye(3)[[0, 1, 2, 0]][None]
         >>> q = critic.q.from_features(f)
         >>> bool(torch.allclose(critic(f, onehot), q[0, torch.arange(4), [0, 1, 2, 0]]))
         True
     """
 
-    def __init__(
-        self,
-        gens: Sequence[torch.Generator],
-        obs_space: gym.Space[Any],
-        hidden: int,
-        n_actions: int,
-    ) -> None:
+    def __init__(self, gens: Generators, obs_space: gym.Space[Any], hidden: int, n_actions: int):
         super().__init__()
         self.q = QNetwork(gens, obs_space, hidden, n_actions)
         self.encoder = self.q.encoder
@@ -216,37 +185,31 @@ class ExpectedCritic(nn.Module):
         return (self.q.from_features(features) * probs).sum(dim=-1)
 
 
-class ConcatCritic(nn.Module):
+class ConcatCritic(_Torso):
     """The paper's critic: state embedding, merged with p, then ``merge_activation`` (or none).
 
     Example:
-        >>> from agents.ensemble import torch_generator
-        >>> space = gym.spaces.Box(-1, 1, (6,))
-        >>> critic = ConcatCritic([torch_generator(0, 1)], space, 64, 3, "tanh")
+        >>> critic = ConcatCritic([torch.Generator()], gym.spaces.Box(-1, 1, (6,)), 64, 3, "tanh")
         >>> critic(critic.encoder(torch.zeros(1, 2, 6)), torch.full((1, 2, 3), 1 / 3)).shape
         torch.Size([1, 2])
     """
 
     def __init__(
         self,
-        gens: Sequence[torch.Generator],
+        gens: Generators,
         obs_space: gym.Space[Any],
         hidden: int,
         n_actions: int,
         merge_activation: str | None,
     ) -> None:
-        super().__init__()
-        self.encoder = Encoder(gens, obs_space)
-        self.activation = "relu" if self.encoder.image else "tanh"
-        self.fc = EnsembleLinear(gens, self.encoder.out_dim, hidden)
+        super().__init__(gens, obs_space, hidden)
         self.merge = EnsembleLinear(gens, hidden + n_actions, hidden)
         self.out = EnsembleLinear(gens, hidden, 1)
         self.merge_activation = merge_activation
 
     def forward(self, features: torch.Tensor, probs: torch.Tensor) -> torch.Tensor:
-        emb = _activation(self.activation, self.fc(features))
-        h = _activation(self.merge_activation, self.merge(torch.cat((emb, probs), dim=-1)))
-        q: torch.Tensor = self.out(h)
+        merged = self.merge(torch.cat((self.embed(features), probs), dim=-1))
+        q: torch.Tensor = self.out(ACTIVATIONS[self.merge_activation](merged))
         return q.squeeze(-1)
 
 
@@ -259,24 +222,16 @@ class TwinCritic(nn.Module):
     Each head has its own layers after the encoder, initialised apart, as TD3's twin critics.
 
     Example:
-        >>> from agents.ensemble import torch_generator
-        >>> space = gym.spaces.Box(-1, 1, (6,), np.float32)
-        >>> twin = TwinCritic("expected", [torch_generator(0, 1)], space, 64, 3)
+        >>> twin = TwinCritic("expected", [torch.Generator()], gym.spaces.Box(-1, 1, (6,)), 64, 3)
         >>> twin(twin.encoder(torch.zeros(1, 2, 6)), torch.full((1, 2, 3), 1 / 3)).shape
         torch.Size([2, 1, 2])
     """
 
     def __init__(
-        self,
-        kind: str,
-        gens: Sequence[torch.Generator],
-        obs_space: gym.Space[Any],
-        hidden: int,
-        n_actions: int,
+        self, kind: str, gens: Generators, obs_space: gym.Space[Any], hidden: int, n_actions: int
     ) -> None:
         super().__init__()
-        first = make_critic(kind, gens, obs_space, hidden, n_actions)
-        second = make_critic(kind, gens, obs_space, hidden, n_actions)
+        first, second = (make_critic(kind, gens, obs_space, hidden, n_actions) for _ in range(2))
         self.heads = nn.ModuleList([first, second])
         self.encoder: Encoder = first.encoder
         second.encoder = self.encoder  # shared (the unused one's draws only offset the init)
@@ -288,36 +243,28 @@ class TwinCritic(nn.Module):
 
 
 def make_critic(
-    kind: str,
-    gens: Sequence[torch.Generator],
-    obs_space: gym.Space[Any],
-    hidden: int,
-    n_actions: int,
+    kind: str, gens: Generators, obs_space: gym.Space[Any], hidden: int, n_actions: int
 ) -> Critic:
     """Build the critic named ``kind`` (:data:`agents.config.CRITICS`).
 
     Example:
-        >>> from agents.ensemble import torch_generator
-        >>> space = gym.spaces.Box(-1, 1, (6,), np.float32)
-        >>> type(make_critic("concat", [torch_generator(0, 1)], space, 64, 3)).__name__
-        'ConcatCritic'
+        >>> space = gym.spaces.Box(-1, 1, (6,))
+        >>> make_critic("concat-linear", [torch.Generator()], space, 8, 3).merge_activation is None
+        True
     """
     if kind == "expected":
         return ExpectedCritic(gens, obs_space, hidden, n_actions)
-    if kind == "concat":
-        merge = "relu" if is_image_space(obs_space) else "tanh"
-        return ConcatCritic(gens, obs_space, hidden, n_actions, merge)
-    if kind == "concat-linear":
-        return ConcatCritic(gens, obs_space, hidden, n_actions, None)
-    raise ValueError(f"unknown critic {kind!r}; expected one of {CRITICS}")
+    if kind not in CRITICS:
+        raise ValueError(f"unknown critic {kind!r}; expected one of {CRITICS}")
+    merge = None if kind == "concat-linear" else "relu" if is_image_space(obs_space) else "tanh"
+    return ConcatCritic(gens, obs_space, hidden, n_actions, merge)
 
 
 def update_target(target: nn.Module, source: nn.Module, tau: float = 1.0) -> None:
     """Copy (``tau`` = 1) or Polyak-average ``source``'s parameters into ``target``.
 
     Example:
-        >>> from agents.ensemble import torch_generator
-        >>> a, b = (EnsembleLinear([torch_generator(s, 0)], 2, 2) for s in (0, 1))
+        >>> a, b = (EnsembleLinear([torch.Generator().manual_seed(s)], 2, 2) for s in (0, 1))
         >>> update_target(a, b)
         >>> bool(torch.equal(a.weight, b.weight))
         True
@@ -329,18 +276,3 @@ def update_target(target: nn.Module, source: nn.Module, tau: float = 1.0) -> Non
             torch._foreach_copy_(tp, sp)
         else:
             torch._foreach_lerp_(tp, sp, tau)
-
-
-__all__ = [
-    "Actor",
-    "ConcatCritic",
-    "Critic",
-    "Encoder",
-    "ExpectedCritic",
-    "QNetwork",
-    "TwinCritic",
-    "conv_layers",
-    "is_image_space",
-    "make_critic",
-    "update_target",
-]
