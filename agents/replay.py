@@ -1,21 +1,15 @@
 """Replay buffers in NumPy: uniform, n-step, an Atari frame buffer, and one per seed.
 
-Each single-seed buffer has ``add(obs, action, reward, next_obs, terminated,
-truncated)`` and ``sample_into(out)``, which fills preallocated arrays (one
-per :class:`Batch` field, leading axis the batch) with a uniform sample drawn
-from the buffer's own seeded generator. :class:`SeedReplay` keeps one buffer
-per seed, so each seed's replay contents and sampling stream are exactly those
-of the seed trained alone, and stacks their samples into ``(K, B, ...)``
-tensors on the training device.
+Each single-seed buffer samples from its own seeded generator into
+preallocated arrays; :class:`SeedReplay` keeps one buffer per seed (so each
+seed's replay and sampling stream are those of the seed trained alone) and
+stacks their samples into ``(K, B, ...)`` tensors on the training device.
+Replay lives in host memory, the plentiful kind; only a minibatch crosses to
+the device per update (from pinned memory on CUDA).
 
-Replay lives in host memory (NumPy): it is the largest thing a run holds, host
-memory is the plentiful kind, and only a sampled minibatch crosses to the device
-per update (from pinned memory on CUDA).
-
-The bootstrapped target of a sampled transition is
-``reward + discount * (1 - terminated) * V(next_obs)``: ``discount`` is gamma**k
-for a k-step return, and a *truncated* episode end keeps its bootstrap (only
-``terminated`` cuts it), which the paper omits.
+The target of a sampled transition is ``reward + discount * (1 - terminated) * V(next_obs)``
+(``discount`` is gamma**k for a k-step return): a truncated episode end keeps its
+bootstrap, which the paper omits.
 """
 
 from __future__ import annotations
@@ -39,9 +33,6 @@ class Batch(NamedTuple):
     discount: torch.Tensor
 
 
-FIELDS = Batch._fields
-
-
 def sample(buffer: ReplayBuffer | FrameReplayBuffer, batch_size: int) -> Batch:
     """A fresh minibatch of ``batch_size`` from one single-seed buffer (tests, examples).
 
@@ -55,13 +46,24 @@ def sample(buffer: ReplayBuffer | FrameReplayBuffer, batch_size: int) -> Batch:
 
 
 class _ArrayStore:
-    """What both buffers share: the arrays named in ``ARRAYS`` with a write pointer, saved whole."""
+    """What both buffers share: a ring of the arrays named in ``ARRAYS``, saved whole."""
 
     ARRAYS: tuple[str, ...] = ()
-    ptr: int
-    size: int
-    capacity: int
-    rng: np.random.Generator
+
+    def __init__(
+        self,
+        capacity: int,
+        action_shape: tuple[int, ...],
+        gamma: float,
+        action_dtype: Any,
+        seed: int | None,
+    ) -> None:
+        self.capacity, self.gamma = int(capacity), float(gamma)
+        self.action = np.zeros((capacity, *action_shape), dtype=action_dtype)
+        self.reward = np.zeros(capacity, dtype=np.float32)
+        self.terminated = np.zeros(capacity, dtype=np.float32)
+        self.ptr = self.size = 0
+        self.rng = np.random.default_rng(seed)
 
     def __len__(self) -> int:
         return self.size
@@ -75,22 +77,10 @@ class _ArrayStore:
         self.ptr = self.ptr + 1 if self.ptr + 1 < self.capacity else 0
         self.size = min(self.size + 1, self.capacity)
 
-    def _extra_state(self) -> dict[str, Any]:
-        return {}
-
-    def _load_extra_state(self, state: dict[str, Any]) -> None:
-        pass
-
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to restore the buffer exactly (contents and RNG)."""
-        n = self.size
-        return {
-            "ptr": self.ptr,
-            "size": n,
-            "rng": self.rng.bit_generator.state,
-            **self._extra_state(),
-            **{name: getattr(self, name)[:n].copy() for name in self.ARRAYS},
-        }
+        arrays = {name: getattr(self, name)[: self.size].copy() for name in self.ARRAYS}
+        return {"ptr": self.ptr, "size": self.size, "rng": self.rng.bit_generator.state, **arrays}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore what :meth:`state_dict` saved."""
@@ -100,7 +90,6 @@ class _ArrayStore:
         for name in self.ARRAYS:
             getattr(self, name)[:n] = state[name]
         self.ptr, self.size = int(state["ptr"]), n
-        self._load_extra_state(state)
         self.rng.bit_generator.state = state["rng"]
 
 
@@ -118,11 +107,9 @@ class ReplayBuffer(_ArrayStore):
         >>> buf = ReplayBuffer(4, (2,), (), gamma=0.9, action_dtype=np.int64, seed=0)
         >>> for t in range(6):
         ...     buf.add(np.full(2, t), t % 2, 1.0, np.full(2, t + 1), False, False)
-        >>> len(buf)
-        4
         >>> b = sample(buf, 3)
-        >>> b.obs.shape, [round(d, 6) for d in b.discount.tolist()]
-        (torch.Size([3, 2]), [0.9, 0.9, 0.9])
+        >>> len(buf), b.obs.shape, [round(d, 6) for d in b.discount.tolist()]
+        (4, torch.Size([3, 2]), [0.9, 0.9, 0.9])
     """
 
     ARRAYS = ("obs", "next_obs", "action", "reward", "terminated", "discount")
@@ -139,17 +126,10 @@ class ReplayBuffer(_ArrayStore):
     ) -> None:
         if capacity < 1:
             raise ValueError(f"capacity must be >= 1, got {capacity}")
-        self.capacity = int(capacity)
-        self.gamma = float(gamma)
+        super().__init__(capacity, action_shape, gamma, action_dtype, seed)
         self.obs = np.zeros((capacity, *obs_shape), dtype=obs_dtype)
         self.next_obs = np.zeros((capacity, *obs_shape), dtype=obs_dtype)
-        self.action = np.zeros((capacity, *action_shape), dtype=action_dtype)
-        self.reward = np.zeros(capacity, dtype=np.float32)
-        self.terminated = np.zeros(capacity, dtype=np.float32)
         self.discount = np.zeros(capacity, dtype=np.float32)
-        self.ptr = 0
-        self.size = 0
-        self.rng = np.random.default_rng(seed)
 
     def add(
         self,
@@ -163,17 +143,17 @@ class ReplayBuffer(_ArrayStore):
     ) -> None:
         """Store one transition; ``discount`` defaults to gamma (a 1-step return)."""
         i = self.ptr
-        self.obs[i] = obs
-        self.action[i] = action
-        self.reward[i] = reward
-        self.next_obs[i] = next_obs
-        self.terminated[i] = terminated
+        self.obs[i], self.action[i], self.reward[i] = obs, action, reward
+        self.next_obs[i], self.terminated[i] = next_obs, terminated
         self.discount[i] = self.gamma if discount is None else discount
         self._advance()
 
     def field_specs(self) -> dict[str, tuple[tuple[int, ...], Any]]:
         """Shape (of one transition) and dtype of each :class:`Batch` field."""
-        return {name: (getattr(self, name).shape[1:], getattr(self, name).dtype) for name in FIELDS}
+        return {
+            name: (getattr(self, name).shape[1:], getattr(self, name).dtype)
+            for name in Batch._fields
+        }
 
     def sample_into(self, out: dict[str, np.ndarray]) -> None:
         """Fill ``out`` (arrays, leading axis the batch) with a uniform sample, with replacement."""
@@ -189,13 +169,8 @@ class NStepWriter:
 
     Transition t is stored once rewards r_t..r_{t+n-1} are known, as
     (s_t, a_t, sum_k gamma**k r_{t+k}, s_{t+n}, terminated, gamma**n). At an
-    episode end the remaining transitions are flushed with shorter returns;
-    after a termination they do not bootstrap, after a truncation they
-    bootstrap from the final observation with gamma**k.
-
-    Args:
-        buffer: the :class:`ReplayBuffer` to write into.
-        n: return length (1 passes transitions straight through).
+    episode end the rest are flushed with shorter returns, which bootstrap
+    from the final observation unless the episode terminated.
 
     Example:
         >>> buf = ReplayBuffer(10, (1,), (), gamma=0.5, action_dtype=np.int64)
@@ -209,9 +184,7 @@ class NStepWriter:
     def __init__(self, buffer: ReplayBuffer, n: int, gamma: float) -> None:
         if n < 1:
             raise ValueError(f"n must be >= 1, got {n}")
-        self.buffer = buffer
-        self.n = n
-        self.gamma = gamma
+        self.buffer, self.n, self.gamma = buffer, n, gamma
         self.pending: deque[tuple[np.ndarray, Any, float]] = deque()
 
     def add(
@@ -224,21 +197,12 @@ class NStepWriter:
         truncated: bool,
     ) -> None:
         """Add one environment step."""
-        if self.n == 1:
-            self.buffer.add(obs, action, reward, next_obs, terminated, truncated)
-            return
         self.pending.append((np.array(obs, copy=True), np.array(action, copy=True), float(reward)))
-        if len(self.pending) == self.n:
-            self._emit(next_obs, terminated)
-        if terminated or truncated:
-            while self.pending:
-                self._emit(next_obs, terminated)
-
-    def _emit(self, next_obs: np.ndarray, terminated: bool) -> None:
-        ret = sum((self.gamma**k) * r for k, (_, _, r) in enumerate(self.pending))
-        obs, action, _ = self.pending.popleft()
-        k = len(self.pending) + 1
-        self.buffer.add(obs, action, ret, next_obs, terminated, False, self.gamma**k)
+        while len(self.pending) == self.n or (self.pending and (terminated or truncated)):
+            ret = sum((self.gamma**k) * r for k, (_, _, r) in enumerate(self.pending))
+            first, act, _ = self.pending.popleft()
+            discount = self.gamma ** (len(self.pending) + 1)
+            self.buffer.add(first, act, ret, next_obs, terminated, False, discount)
 
     def state_dict(self) -> dict[str, Any]:
         """The transitions still waiting for their return."""
@@ -256,12 +220,12 @@ class FrameReplayBuffer(_ArrayStore):
     plus the action, reward, termination flag and the frame's position in its
     episode (capped at ``stack - 1``). A stack is rebuilt from the slot and the
     ``stack - 1`` before it; frames from before the episode start are replaced
-    by the episode's first frame, which is what Gymnasium's
-    ``FrameStackObservation`` (padding ``"reset"``) returns, so the rebuilt
-    stacks equal the observations exactly. The next observation of slot ``i``
-    is the stack at slot ``i + 1``. At an episode end one extra slot stores the
-    final frame (never sampled as a transition), so truncated episodes can still
-    bootstrap. About 7.1 KB per transition: 1M transitions in ~7.1 GB.
+    by the episode's first frame, as Gymnasium's ``FrameStackObservation``
+    (padding ``"reset"``) does, so the rebuilt stacks equal the observations
+    exactly. The next observation of slot ``i`` is the stack at slot ``i + 1``.
+    At an episode end one extra slot stores the final frame (never sampled as a
+    transition), so truncated episodes can still bootstrap. About 7.1 KB per
+    transition.
 
     Args:
         capacity: number of slots.
@@ -295,20 +259,13 @@ class FrameReplayBuffer(_ArrayStore):
     ) -> None:
         if capacity < stack + 2:
             raise ValueError(f"capacity must be >= stack + 2 = {stack + 2}, got {capacity}")
-        self.capacity = int(capacity)
-        self.gamma = float(gamma)
+        super().__init__(capacity, n_actions_shape, gamma, action_dtype, seed)
         self.stack = int(stack)
         self.frames = np.zeros((capacity, *frame_shape), dtype=np.uint8)
-        self.action = np.zeros((capacity, *n_actions_shape), dtype=action_dtype)
-        self.reward = np.zeros(capacity, dtype=np.float32)
-        self.terminated = np.zeros(capacity, dtype=np.float32)
         self.pos = np.zeros(capacity, dtype=np.uint8)
         self.valid = np.zeros(capacity, dtype=bool)
-        self.ptr = 0
-        self.size = 0
         self._episode_pos = 0
         self._new_episode = True
-        self.rng = np.random.default_rng(seed)
         self._back = np.arange(self.stack - 1, -1, -1, dtype=np.int64)
 
     @property
@@ -320,12 +277,9 @@ class FrameReplayBuffer(_ArrayStore):
         self, frame: np.ndarray, action: Any, reward: float, terminated: bool, valid: bool
     ) -> None:
         i = self.ptr
-        self.frames[i] = frame
-        self.action[i] = action
-        self.reward[i] = reward
-        self.terminated[i] = terminated
+        self.frames[i], self.action[i], self.reward[i] = frame, action, reward
+        self.terminated[i], self.valid[i] = terminated, valid
         self.pos[i] = min(self._episode_pos, self.stack - 1)
-        self.valid[i] = valid
         self._advance()
 
     def add(
@@ -357,14 +311,8 @@ class FrameReplayBuffer(_ArrayStore):
         """Shape (of one transition) and dtype of each :class:`Batch` field."""
         stack = ((self.stack, *self.frames.shape[1:]), np.dtype(np.uint8))
         scalar = ((), np.dtype(np.float32))
-        return {
-            "obs": stack,
-            "action": (self.action.shape[1:], self.action.dtype),
-            "reward": scalar,
-            "next_obs": stack,
-            "terminated": scalar,
-            "discount": scalar,
-        }
+        action = (self.action.shape[1:], self.action.dtype)
+        return dict(zip(Batch._fields, (stack, action, scalar, stack, scalar, scalar), strict=True))
 
     def sampleable(self, idx: np.ndarray) -> np.ndarray:
         """Which slots can be sampled: a transition whose stacks are all still stored."""
@@ -391,15 +339,21 @@ class FrameReplayBuffer(_ArrayStore):
             back = np.minimum(self._back[None, :], self.pos[slots][:, None].astype(np.int64))
             frames = ((slots[:, None] - back) % self.capacity).ravel()
             np.take(self.frames, frames, axis=0, out=out[name].reshape(-1, *flat))
-        np.take(self.action, idx, axis=0, out=out["action"])
-        np.take(self.reward, idx, out=out["reward"])
-        np.take(self.terminated, idx, out=out["terminated"])
+        for name in ("action", "reward", "terminated"):
+            np.take(getattr(self, name), idx, axis=0, out=out[name])
         out["discount"].fill(self.gamma)
 
-    def _extra_state(self) -> dict[str, Any]:
-        return {"episode_pos": self._episode_pos, "new_episode": self._new_episode}
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to restore the buffer exactly (contents, episode position, RNG)."""
+        return {
+            "episode_pos": self._episode_pos,
+            "new_episode": self._new_episode,
+            **super().state_dict(),
+        }
 
-    def _load_extra_state(self, state: dict[str, Any]) -> None:
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state_dict` saved."""
+        super().load_state_dict(state)
         self._episode_pos = int(state["episode_pos"])
         self._new_episode = bool(state["new_episode"])
 
@@ -425,25 +379,20 @@ class SeedReplay:
     def __init__(
         self,
         buffers: Sequence[ReplayBuffer | FrameReplayBuffer],
-        writers: Sequence[Any],
+        writers: Sequence[ReplayBuffer | FrameReplayBuffer | NStepWriter],
         batch_size: int,
         device: torch.device | str = "cpu",
     ) -> None:
-        self.buffers = list(buffers)
-        self.writers = list(writers)
+        self.buffers, self.writers = list(buffers), list(writers)
         self.device = torch.device(device)
-        k = len(self.buffers)
         specs = self.buffers[0].field_specs()
         self._host = {
-            name: torch.from_numpy(np.zeros((k, batch_size, *shape), dtype))
+            name: torch.from_numpy(np.zeros((len(self.buffers), batch_size, *shape), dtype))
             for name, (shape, dtype) in specs.items()
         }
         if self.device.type == "cuda":
             self._host = {name: t.pin_memory() for name, t in self._host.items()}
         self._numpy = {name: t.numpy() for name, t in self._host.items()}
-
-    def __len__(self) -> int:
-        return min(len(b) for b in self.buffers)
 
     def add(
         self,
@@ -467,9 +416,9 @@ class SeedReplay:
         for k, buffer in enumerate(self.buffers):
             buffer.sample_into({name: array[k] for name, array in self._numpy.items()})
         if self.device.type == "cpu":
-            return Batch(**{name: self._host[name] for name in FIELDS})
+            return Batch(**self._host)
         return Batch(
-            **{name: self._host[name].to(self.device, non_blocking=True) for name in FIELDS}
+            **{name: t.to(self.device, non_blocking=True) for name, t in self._host.items()}
         )
 
 
