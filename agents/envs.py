@@ -1,14 +1,10 @@
 """Environments: look-up with clear errors, the task env, and one env per seed.
 
 :func:`make_task_env` checks the id before building anything (so a typo fails
-before a run directory is touched); beyond that it uses Gymnasium's own
-wrappers. MinAtar ids register themselves on first use (Gymnasium 1.x does not
-load the package's entry point).
-
+before a run directory is touched), then uses Gymnasium's own wrappers.
 :func:`make_seed_envs` builds what the training loop steps: a ``SyncVectorEnv``
-(``SAME_STEP`` autoreset) with one sub-env per seed. One surrogate wrapper per
-seed rather than one ``saei`` vector wrapper around all of them, because each
-seed needs its own sampling stream to be the stream it would have alone.
+with one sub-env per seed, each with its own surrogate wrapper rather than one
+``saei`` vector wrapper around all, so each seed samples the stream it would have alone.
 """
 
 from __future__ import annotations
@@ -37,9 +33,7 @@ class ObservationSpaceError(TypeError):
 
 
 def is_minatar(env_id: str) -> bool:
-    """Whether ``env_id`` names a MinAtar game (``MinAtar/Breakout-v1``, ...).
-
-    Decided from the id alone, so it works before ``minatar`` is imported.
+    """Whether ``env_id`` names a MinAtar game, from the id alone (before ``minatar`` is imported).
 
     Example:
         >>> is_minatar("MinAtar/Breakout-v1"), is_minatar("ALE/Breakout-v5")
@@ -53,10 +47,8 @@ def sigint_deferred() -> Iterator[None]:
     """Hold back a Ctrl-C (SIGINT) that arrives in the body, then deliver it once the body is done.
 
     For code that would swallow the ``KeyboardInterrupt``: ``minatar.gym``
-    imports seaborn inside a bare ``except:``, so a Ctrl-C during that (slow)
-    import was lost and the run trained on. Whatever handler was in place
-    receives the held-back signal (by default: ``KeyboardInterrupt`` here).
-    Outside the main thread, where no handler can be set, the body just runs.
+    imports seaborn inside a bare ``except:``. Outside the main thread, where
+    no handler can be set, the body just runs.
 
     Example:
         >>> import os
@@ -84,9 +76,7 @@ def sigint_deferred() -> Iterator[None]:
 
 
 def register_minatar() -> None:
-    """Register MinAtar's Gymnasium ids (``MinAtar/<Game>-v0`` and ``-v1``).
-
-    A Ctrl-C during the import interrupts it (:func:`sigint_deferred`).
+    """Register MinAtar's Gymnasium ids, which Gymnasium 1.x does not load from its entry point.
 
     Raises:
         EnvSpecError: the ``minatar`` package is not installed.
@@ -108,15 +98,10 @@ class ChannelFirst(
 ):
     """Channel-last ``(H, W, C)`` grids as channel-first ``(C, H, W)`` bool arrays.
 
-    MinAtar's observations are ``(10, 10, C)`` 0/1 grids (bool in minatar
-    1.0.15, uint8 in later versions); the conv encoders take ``(C, H, W)``.
-    The output is bool whatever the input, so replay keeps one byte per cell
-    and the encoder does not mistake 0/1 uint8 cells for 0..255 pixels. A
-    class, not a ``TransformObservation`` with a lambda, so the env pickles
-    (checkpoints save it).
-
-    Args:
-        env: an env with a 3-D ``Box`` observation space.
+    MinAtar's 0/1 grids are bool or uint8 depending on its version; bool output
+    keeps one byte per cell in replay, and the encoder does not take them for
+    0..255 pixels. A class rather than a ``TransformObservation`` with a lambda,
+    so the env pickles into checkpoints.
 
     Example:
         >>> import pickle
@@ -145,20 +130,14 @@ class ChannelFirst(
 def _spec(env_id: str) -> gym.envs.registration.EnvSpec:
     if is_minatar(env_id):
         register_minatar()
-    try:
+    with contextlib.suppress(gym.error.Error):
         return gym.spec(env_id)
-    except gym.error.Error:
-        pass
-    try:
+    with contextlib.suppress(ImportError):
         import ale_py
 
         gym.register_envs(ale_py)
-    except ImportError:
-        pass
-    try:
-        import saei  # noqa: F401  (registers saei/... ids when available)
-    except ImportError:
-        pass
+    with contextlib.suppress(ImportError):
+        import saei  # noqa: F401  (registers saei/... ids)
     try:
         return gym.spec(env_id)
     except gym.error.Error as exc:
@@ -177,23 +156,17 @@ def is_atari(env_id: str) -> bool:
 
 
 def make_task_env(env_id: str, **kwargs: Any) -> gym.Env[Any, Any]:
-    """Build the task env ``env_id`` ready for the learners.
+    """Build the task env ``env_id`` (``gymnasium.make(env_id, **kwargs)``) ready for the learners.
 
     Atari ids get Gymnasium's ``AtariPreprocessing`` (84x84 grayscale, frame
     skip 4, up to 30 no-op starts) and a 4-frame stack; MinAtar ids are made
     channel-first bool (:class:`ChannelFirst`); ``Discrete`` observations are
     one-hot encoded as float32.
 
-    Args:
-        env_id: a Gymnasium id.
-        **kwargs: passed to ``gymnasium.make``.
-
     Raises:
-        EnvSpecError: (a ``ValueError``) unknown id, or one that cannot be
-            built here, e.g. because the module of its entry point is not installed.
-        ActionSpaceError: (a ``TypeError``) the action space is not ``Discrete``.
-        ObservationSpaceError: (a ``TypeError``) the observations are neither
-            ``Box`` nor ``Discrete`` (a ``Tuple``, a ``Dict``, ...).
+        EnvSpecError: unknown id, or one whose package is not installed.
+        ActionSpaceError: the action space is not ``Discrete``.
+        ObservationSpaceError: the observations are neither ``Box`` nor ``Discrete``.
 
     Example:
         >>> make_task_env("Acrobot-v1").action_space
@@ -216,10 +189,9 @@ the agents need a Discrete action space
             f"cannot build environment {env_id!r}: {exc} (is its package installed?)"
         ) from None
     if not isinstance(env.action_space, gym.spaces.Discrete):
-        space = env.action_space
         env.close()
         raise ActionSpaceError(
-            f"{env_id} has action space {space}; the agents need a Discrete action space"
+            f"{env_id} has action space {env.action_space}; the agents need a Discrete action space"
         )
     if atari:
         env = gym.wrappers.AtariPreprocessing(env, noop_max=30, frame_skip=4, screen_size=84)
@@ -229,30 +201,12 @@ the agents need a Discrete action space
     elif isinstance(env.observation_space, gym.spaces.Discrete):
         env = gym.wrappers.DtypeObservation(gym.wrappers.FlattenObservation(env), np.float32)
     if not isinstance(env.observation_space, gym.spaces.Box):
-        space = env.observation_space
         env.close()
         raise ObservationSpaceError(
-            f"{env_id} has observation space {space}; the agents need a Box or Discrete one"
+            f"{env_id} has observation space {env.observation_space}; "
+            "the agents need a Box or Discrete one"
         )
     return env
-
-
-def make_seed_env(
-    env_id: str, wrap: Callable[[gym.Env[Any, Any]], gym.Env[Any, Any]], clip_rewards: bool
-) -> gym.Env[Any, Any]:
-    """One seed's training env: task env -> episode statistics -> reward clipping -> ``wrap``.
-
-    The statistics are the true scores; with ``clip_rewards`` only the learner sees clipped ones.
-
-    Example:
-        >>> env = make_seed_env("CartPole-v1", lambda e: e, clip_rewards=True)
-        >>> [type(w).__name__ for w in (env, env.env)]
-        ['ClipReward', 'RecordEpisodeStatistics']
-    """
-    env: gym.Env[Any, Any] = gym.wrappers.RecordEpisodeStatistics(make_task_env(env_id))
-    if clip_rewards:
-        env = gym.wrappers.ClipReward(env, -1.0, 1.0)
-    return wrap(env)
 
 
 def vectorize(envs: Sequence[gym.Env[Any, Any]]) -> SyncVectorEnv:
@@ -273,14 +227,21 @@ def make_seed_envs(
     wrap: Callable[[gym.Env[Any, Any]], gym.Env[Any, Any]],
     clip_rewards: bool = False,
 ) -> SyncVectorEnv:
-    """``n`` training envs (:func:`make_seed_env`), one per seed, as one vector env.
+    """``n`` training envs, one per seed: task env, episode statistics, reward clipping, ``wrap``.
+
+    The statistics are the true scores; with ``clip_rewards`` only the learner sees clipped ones.
 
     Example:
-        >>> envs = make_seed_envs("Acrobot-v1", 3, lambda e: e)
-        >>> envs.reset(seed=[0, 1, 2])[0].shape
-        (3, 6)
+        >>> envs = make_seed_envs("Acrobot-v1", 3, lambda e: e, clip_rewards=True)
+        >>> envs.reset(seed=[0, 1, 2])[0].shape, type(envs.envs[0]).__name__
+        ((3, 6), 'ClipReward')
     """
-    return vectorize([make_seed_env(env_id, wrap, clip_rewards) for _ in range(n)])
+
+    def make() -> gym.Env[Any, Any]:
+        env: gym.Env[Any, Any] = gym.wrappers.RecordEpisodeStatistics(make_task_env(env_id))
+        return wrap(gym.wrappers.ClipReward(env, -1.0, 1.0) if clip_rewards else env)
+
+    return vectorize([make() for _ in range(n)])
 
 
 def step_info(infos: dict[str, Any], key: str) -> np.ndarray:
@@ -304,18 +265,6 @@ def step_info(infos: dict[str, Any], key: str) -> np.ndarray:
     return out
 
 
-__all__ = [
-    "ActionSpaceError",
-    "ChannelFirst",
-    "EnvSpecError",
-    "ObservationSpaceError",
-    "is_atari",
-    "is_minatar",
-    "make_seed_env",
-    "make_seed_envs",
-    "make_task_env",
-    "register_minatar",
-    "sigint_deferred",
-    "step_info",
-    "vectorize",
-]
+__all__ = ["ActionSpaceError", "ChannelFirst", "EnvSpecError", "ObservationSpaceError", "is_atari"]
+__all__ += ["is_minatar", "make_seed_envs", "make_task_env", "register_minatar", "sigint_deferred"]
+__all__ += ["step_info", "vectorize"]
