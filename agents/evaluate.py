@@ -1,18 +1,14 @@
 """``saei-eval DIR [--episodes N] [--mode greedy|sample] [--seed S] [--max-steps T]``
 
-Loads ``DIR/checkpoint.pt`` (onto the CPU) and runs the policy without
-exploration, acting as in training: PSADPG emits mu(s) into the same
-``saei.SurrogateProbabilityEnv`` with ``sampling=MODE`` (``greedy``: argmax of
-mu(s); ``sample``: a ~ mu(s)); DQN acts on the task env, ``greedy`` argmax q(s)
-and ``sample`` epsilon-greedy with the final training epsilon. Episodes are cut
-at ``--max-steps`` (default 27000, ALE's 108000-frame cap at frame skip 4), as
-envs without a time limit (MinAtar's) never end for a policy that stalls.
-Prints mean and std of the returns and how many episodes were cut, then
-writes them to ``DIR/eval_MODE.json``.
+Loads ``DIR/checkpoint.pt`` (onto the CPU) and runs the policy without exploration, acting as
+in training: PSADPG emits mu(s) into ``saei.SurrogateProbabilityEnv`` with ``sampling=MODE``
+(``greedy``: argmax of mu(s); ``sample``: a ~ mu(s)); DQN acts on the task env, ``greedy``
+argmax q(s) and ``sample`` epsilon-greedy with the final training epsilon. Episodes are cut at
+``--max-steps`` (default 27000, ALE's 108000-frame cap at frame skip 4: MinAtar's envs have no
+time limit). Prints mean and std of the returns, then writes them to ``DIR/eval_MODE.json``.
 
-Exit status: 0 done; 2 bad input or a result that could not be written (one
-line on stderr; the result is printed first). For a batch's parent directory
-the message names the seed directories to pass instead.
+Exit status: 0 done; 2 bad input or a result that could not be written (one line on stderr;
+the result is printed first).
 """
 
 from __future__ import annotations
@@ -31,15 +27,14 @@ import torch
 from agents.base import Agent
 from agents.checkpoint import CheckpointError, atomic_write_bytes, load_checkpoint
 from agents.config import RUN_NAME, SEED_BOUND, ConfigError
-from agents.envs import ActionSpaceError, EnvSpecError, ObservationSpaceError, make_task_env
+from agents.envs import make_task_env
 from agents.loop import make_agent
 from agents.rundir import os_error_reason
+from agents.train import INPUT_ERRORS
 from saei.evaluation import run_episodes
 
 #: Default episode cap of :func:`evaluate`: ALE's 108000 frames at frame skip 4.
 MAX_EVAL_STEPS = 27_000
-#: How far from the training seed the default evaluation seed lies.
-EVAL_SEED_OFFSET = 10_000
 
 
 def default_seed(training_seed: int, episodes: int) -> int:
@@ -51,24 +46,22 @@ def default_seed(training_seed: int, episodes: int) -> int:
         >>> default_seed(3, 100), default_seed(2**32 - 1, 2)
         (10003, 10000)
     """
-    return (training_seed + EVAL_SEED_OFFSET) % (SEED_BOUND - episodes + 1)
-
-
-def _seed_dirs(parent: Path) -> list[str]:
-    """The run directories of a batch (``ALGO-ENV-seedS``) in ``parent``, sorted."""
-    try:
-        return sorted(str(p) for p in parent.iterdir() if p.is_dir() and RUN_NAME.match(p.name))
-    except OSError:
-        return []
+    return (training_seed + 10_000) % (SEED_BOUND - episodes + 1)
 
 
 def _checkpoint_path(run_dir: Path) -> Path:
     """``run_dir/checkpoint.pt``, after checking it is a file the OS lets us reach."""
     path = run_dir / "checkpoint.pt"
     try:
-        mode = path.stat().st_mode
+        if stat.S_ISDIR(path.stat().st_mode):
+            raise CheckpointError(f"{path} is a directory, not a checkpoint file")
     except (FileNotFoundError, NotADirectoryError):
-        seeds = _seed_dirs(run_dir)
+        try:
+            seeds = sorted(
+                str(p) for p in run_dir.iterdir() if p.is_dir() and RUN_NAME.match(p.name)
+            )
+        except OSError:
+            seeds = []
         if seeds:
             raise CheckpointError(
                 f"no checkpoint at {path}: {run_dir} holds the runs of a batch; "
@@ -77,18 +70,7 @@ def _checkpoint_path(run_dir: Path) -> Path:
         raise CheckpointError(f"no checkpoint at {path}") from None
     except OSError as exc:
         raise CheckpointError(f"cannot read {path}: {os_error_reason(exc)}") from None
-    if stat.S_ISDIR(mode):
-        raise CheckpointError(f"{path} is a directory, not a checkpoint file")
     return path
-
-
-def _state_dict_problem(exc: BaseException) -> str:
-    """The first problem of a failed ``load_state_dict`` (PyTorch lists one a line), on one line."""
-    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
-    if not lines:
-        return type(exc).__name__
-    more = f" (and {len(lines) - 2} more)" if len(lines) > 2 else ""
-    return " ".join(lines[:2]) + more
 
 
 def load_run(run_dir: str | Path) -> tuple[Agent, dict[str, Any], gym.Env[Any, Any]]:
@@ -112,8 +94,12 @@ def load_run(run_dir: str | Path) -> tuple[Agent, dict[str, Any], gym.Env[Any, A
     try:
         agent.load_state_dicts([ckpt["agent"]], optimizers=False)
     except (KeyError, RuntimeError, ValueError, TypeError) as exc:
+        # PyTorch lists one problem a line: the first, on one line
+        lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+        more = f" (and {len(lines) - 2} more)" if len(lines) > 2 else ""
+        problem = " ".join(lines[:2]) + more if lines else type(exc).__name__
         raise CheckpointError(
-            f"checkpoint {run_dir} does not fit its own config: {_state_dict_problem(exc)}"
+            f"checkpoint {run_dir} does not fit its own config: {problem}"
         ) from None
     return agent, ckpt, task_env
 
@@ -129,9 +115,8 @@ def evaluate(
 
     Args:
         mode: ``greedy`` or ``sample``.
-        seed: episode k starts at ``env.reset(seed=seed + k)``, and ``seed`` also
-            seeds the policy's sampling; at most ``2**32 - episodes``; default:
-            :func:`default_seed`, the training seed + 10000.
+        seed: episode k starts at ``env.reset(seed=seed + k)``; also seeds the policy's
+            sampling; default :func:`default_seed`.
         max_steps: episodes are cut after this many steps; ``cut_episodes`` counts them.
 
     Raises:
@@ -139,10 +124,10 @@ def evaluate(
         ConfigError: ``episodes``, ``mode``, ``seed`` or ``max_steps`` out of range.
 
     Example:
-        >>> evaluate("no/such/run")
+        >>> evaluate("no/such/run", episodes=0)
         Traceback (most recent call last):
         ...
-        agents.checkpoint.CheckpointError: no checkpoint at no/such/run/checkpoint.pt
+        agents.config.ConfigError: episodes must be >= 1, got 0
     """
     if mode not in ("greedy", "sample"):
         raise ConfigError(f"mode must be 'greedy' or 'sample', got {mode!r}")
@@ -155,17 +140,13 @@ def evaluate(
         )
     if max_steps < 1:
         raise ConfigError(f"max_steps must be >= 1, got {max_steps}")
-    run_dir = Path(run_dir)
     agent, ckpt, task_env = load_run(run_dir)
     cfg = ckpt["config"]
     env = agent.wrap_env(task_env, sampling=mode)
     seed = default_seed(cfg.seed, episodes) if seed is None else seed
     policy = agent.eval_policy(mode, seed=seed)
-    played = run_episodes(
-        env, lambda obs, info: policy(obs), episodes, seed=seed, max_steps=max_steps
-    )
+    played = run_episodes(env, lambda obs, _: policy(obs), episodes, seed=seed, max_steps=max_steps)
     env.close()
-    arr = np.asarray(played.returns)
     return {
         "algo": ckpt["algo"],
         "env_id": cfg.env_id,
@@ -173,8 +154,8 @@ def evaluate(
         "episodes": episodes,
         "seed": seed,
         "trained_steps": int(ckpt["loop"]["step"]),
-        "mean_return": float(arr.mean()),
-        "std_return": float(arr.std()),
+        "mean_return": float(np.mean(played.returns)),
+        "std_return": float(np.std(played.returns)),
         "mean_length": float(np.mean(played.lengths)),
         "max_steps": max_steps,
         "cut_episodes": played.cut,
@@ -194,30 +175,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--mode", choices=("greedy", "sample"), default="greedy")
     parser.add_argument("--seed", type=int, default=None)
-    parser.add_argument(
-        "--max-steps", type=int, default=MAX_EVAL_STEPS, help="cut episodes at this many steps"
-    )
+    parser.add_argument("--max-steps", type=int, default=MAX_EVAL_STEPS, help="episode cap")
     args = parser.parse_args(argv)
     try:
         result = evaluate(args.dir, args.episodes, args.mode, args.seed, args.max_steps)
-    except (
-        CheckpointError,
-        ConfigError,
-        EnvSpecError,
-        ActionSpaceError,
-        ObservationSpaceError,
-    ) as exc:
+    except INPUT_ERRORS as exc:
         print(f"saei-eval: error: {exc}", file=sys.stderr)
         return 2
+    cut = result["cut_episodes"]
     print(
         f"{result['algo']} {result['env_id']} ({result['trained_steps']} steps), {args.mode}: "
         f"mean return {result['mean_return']:.2f} +- {result['std_return']:.2f} "
         f"over {args.episodes} episodes"
-        + (
-            f" ({result['cut_episodes']} cut at {args.max_steps} steps)"
-            if result["cut_episodes"]
-            else ""
-        )
+        + (f" ({cut} cut at {args.max_steps} steps)" if cut else "")
     )
     path = args.dir / f"eval_{args.mode}.json"
     try:

@@ -1,35 +1,17 @@
 """``saei-plot DIR... [--out FILE] [--metric NAME] [--title T] [--band minmax|std|none]``.
 
-Draws, against env steps, the mean over the last 100 episodes of one column
-of each run's ``metrics.csv`` (``--metric``, default ``return`` as in the
-paper's Figures 3 and 4; PSADPG's entropy diagnostics the same way; empty
-cells are left out), read by :func:`agents.metrics.read_curve`.
-
-Runs are grouped by algorithm variant and env id, as ``summary.json`` says. A
-run without one yet is known by its folder name (:data:`agents.config.RUN_NAME`)
-and joins the one group of its algorithm and env, if there is exactly one. A
-group of several runs is drawn as their mean on a grid of 200 steps that every
-run reached, with a band across them: min-max, mean +-1 std, or none. A batch's
-parent directory is refused, naming the run directories inside to pass instead.
-
-``--out`` (default ``learning_curves.png``): an existing directory gets
-``learning_curves.png`` inside; a name without a suffix gets ``.png``. Bad
-input: one line ``saei-plot: error: ...`` on stderr, exit status 2, nothing created.
-
-Example:
-    >>> import tempfile
-    >>> d = Path(tempfile.mkdtemp())
-    >>> _ = (d / "metrics.csv").write_text("step,return\\n10,-5.0\\n20,-4.0\\n")
-    >>> main([str(d), "--out", str(d / "curves")])  # doctest: +ELLIPSIS
-    wrote .../curves.png: ... (1 run)
-    0
+Draws against env steps the mean of the last 100 episodes' ``--metric`` (a column of each
+run's ``metrics.csv``, default ``return`` as in the paper's Figures 3 and 4; empty cells left
+out). Runs are grouped by algorithm variant and env id as ``summary.json`` says; a run without
+one yet is known by its folder name (:data:`agents.config.RUN_NAME`) and joins the one group of
+its algorithm and env, if there is exactly one. A group of several runs is drawn as their mean
+on a grid of 200 steps that every run reached, with a band across them. Bad input: one line
+``saei-plot: error: ...`` on stderr, exit status 2, nothing created.
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
-import dataclasses
 import json
 import os
 import sys
@@ -61,34 +43,33 @@ class PlotError(ValueError):
 
 
 class Run(NamedTuple):
-    """One run directory: its curve of one metric and what it is (None where unknown)."""
+    """One run: the running mean of its metric, and what it is (None where unknown)."""
 
-    path: Path
     steps: NDArray[np.float64]
-    values: NDArray[np.float64]  # the running mean of the metric, at the episodes that have it
+    values: NDArray[np.float64]
     algo: str | None
     env_id: str | None
     seed: int | None
     label: str  # e.g. "PSADPG (concat critic), Acrobot-v1"; else the folder name
     from_summary: bool  # else from the folder name, which does not tell the variant
-    notes: tuple[str, ...]
 
 
 def _variant(algo: str, cfg: dict[str, Any]) -> str:
     if algo not in REGISTRY:
         return algo
-    default = dataclasses.asdict(REGISTRY[algo].config())
+    default = REGISTRY[algo].config()
     parts = [f"{cfg['critic']} critic"] if "critic" in cfg else []
-    parts += [
-        k if cfg[k] is True else f"{k} {cfg[k]}"
-        for k in VARIANT_KEYS
-        if k in cfg and cfg[k] != default.get(k)
-    ]
+    for k in (k for k in VARIANT_KEYS if k in cfg and cfg[k] != getattr(default, k, None)):
+        parts.append(k if cfg[k] is True else f"{k} {cfg[k]}")
     return algo.upper() + (f" ({', '.join(parts)})" if parts else "")
 
 
-def load_run(run_dir: str | Path, metric: str = "return") -> Run:
-    """Read one run directory: ``metric`` from ``metrics.csv``, then ``summary.json`` or its name.
+def load_run(
+    run_dir: str | Path, metric: str = "return", note: Callable[[str], None] = lambda m: None
+) -> Run:
+    """Read ``metric`` from a run's ``metrics.csv``, and what the run is from ``summary.json``.
+
+    ``note`` is called with what the reader noticed (a row skipped, no episode yet, ...).
 
     Example:
         >>> import tempfile
@@ -99,7 +80,7 @@ def load_run(run_dir: str | Path, metric: str = "return") -> Run:
         >>> r.values.tolist(), r.algo, r.env_id, r.seed, r.label
         ([-5.0, -4.5], 'psadpg', 'Acrobot-v1', 2, 'PSADPG, Acrobot-v1')
     """
-    path, notes = Path(run_dir), []
+    path = Path(run_dir)
     try:
         curve = read_curve(path)
     except MetricsError as exc:
@@ -108,53 +89,35 @@ def load_run(run_dir: str | Path, metric: str = "return") -> Run:
         have = ", ".join(curve.columns)
         raise PlotError(f"{path / 'metrics.csv'} has no column {metric!r}; it has: {have}")
     if curve.partial:
-        notes.append(f"{path / 'metrics.csv'}: skipped a partial last row")
+        note(f"{path / 'metrics.csv'}: skipped a partial last row")
     values = curve.columns.get(metric, np.zeros(0))
     kept = ~np.isnan(values)
     if not kept.any():
-        notes.append(f"{path}: no finished episode yet; left out")
-    curve_of_metric = curve.steps[kept], running_mean(values[kept], WINDOW)
+        note(f"{path}: no finished episode yet; left out")
+    drawn = curve.steps[kept], running_mean(values[kept], WINDOW)
     try:
         data = json.loads((path / "summary.json").read_text(encoding="utf-8"))
-        if not isinstance(data, dict) or not isinstance(data.get("algo"), str):
-            raise ValueError("no algo")
+        algo, env, seed = data["algo"], data.get("env_id"), data.get("seed")
+        if not isinstance(algo, str):
+            raise TypeError(algo)
     except FileNotFoundError:
         pass
-    except (OSError, ValueError):
-        notes.insert(0, f"{path / 'summary.json'} is unreadable; grouping {path} by its name")
+    except (OSError, ValueError, LookupError, TypeError, AttributeError):
+        note(f"{path / 'summary.json'} is unreadable; grouping {path} by its name")
     else:
-        cfg = data["config"] if isinstance(data.get("config"), dict) else {}
-        env, seed = data.get("env_id", cfg.get("env_id")), data.get("seed", cfg.get("seed"))
-        env = env if isinstance(env, str) else None
-        seed = seed if isinstance(seed, int) and not isinstance(seed, bool) else None
-        label = _variant(data["algo"], cfg) + (f", {env}" if env else "")
-        return Run(path, *curve_of_metric, data["algo"], env, seed, label, True, tuple(notes))
+        label = _variant(algo, data.get("config") or {}) + (f", {env}" if env else "")
+        return Run(*drawn, algo, env, seed, label, True)
     if m := RUN_NAME.match(name := path.resolve().name):
         algo, env, seed = m["algo"], m["env"], int(m["seed"])
-        label = f"{algo.upper()}, {env}"
-        return Run(path, *curve_of_metric, algo, env, seed, label, False, tuple(notes))
-    return Run(path, *curve_of_metric, None, None, None, name, False, tuple(notes))
-
-
-def _groups(runs: list[Run]) -> dict[str, list[Run]]:
-    """Legend label -> runs, in the order seen (see the module docstring)."""
-
-    def key(r: Run) -> tuple[str | None, str]:
-        return r.algo, (r.env_id or "").replace("/", "-")
-
-    labels: dict[tuple[str | None, str], set[str]] = {}
-    for r in runs:
-        if r.from_summary:
-            labels.setdefault(key(r), set()).add(r.label)
-    groups: dict[str, list[Run]] = {}
-    for r in runs:
-        same = set() if r.from_summary else labels.get(key(r), set())
-        groups.setdefault(next(iter(same)) if len(same) == 1 else r.label, []).append(r)
-    return groups
+        return Run(*drawn, algo, env, seed, f"{algo.upper()}, {env}", False)
+    return Run(*drawn, None, None, None, name, False)
 
 
 def resolve_out(out: str | Path) -> Path:
-    """The file that ``--out OUT`` names (see the module docstring); checks it can be written.
+    """The file that ``--out OUT`` names, checked to be writable (creates nothing).
+
+    ``OUT/learning_curves.png`` for a directory, ``OUT.png`` for a name without a suffix, else
+    ``OUT`` itself, in a format matplotlib writes.
 
     Example:
         >>> import tempfile
@@ -177,7 +140,7 @@ def resolve_out(out: str | Path) -> Path:
             why = f"unknown format {path.suffix[1:]!r} (use one of {', '.join(sorted(formats))})"
         elif path.is_dir():
             why = "it is a directory"
-        elif path.parent.exists() and not path.parent.is_dir():
+        elif path.parent.is_file():
             why = f"{path.parent}: not a directory"
         elif parent := unwritable_reason(path.parent):
             why = f"{path.parent}: {parent}"
@@ -199,17 +162,16 @@ def _draw(groups: dict[str, list[Run]], band: str, metric: str, title: str | Non
         if len(members) == 1:
             ax.plot(members[0].steps, members[0].values, label=label)
             continue
-        lo = max(r.steps[0] for r in members)
-        hi = min(r.steps[-1] for r in members)
+        lo, hi = max(r.steps[0] for r in members), min(r.steps[-1] for r in members)
         if hi < lo:
             raise PlotError(
                 f"the runs of {label} share no steps: one ends at {hi:g}, one starts at {lo:g}"
             )
         grid = np.linspace(lo, hi, GRID_POINTS)
         ys = np.stack([np.interp(grid, r.steps, r.values) for r in members])
-        what = "seeds" if len({r.seed for r in members} - {None}) == len(members) else "runs"
-        (line,) = ax.plot(grid, ys.mean(0), label=f"{label}: mean of {len(members)} {what}")
         mean, std = ys.mean(0), ys.std(0)
+        what = "seeds" if len({r.seed for r in members} - {None}) == len(members) else "runs"
+        (line,) = ax.plot(grid, mean, label=f"{label}: mean of {len(members)} {what}")
         spread = {"minmax": (ys.min(0), ys.max(0)), "std": (mean - std, mean + std)}.get(band)
         if spread:
             ax.fill_between(grid, *spread, color=line.get_color(), alpha=0.2, linewidth=0)
@@ -221,19 +183,6 @@ def _draw(groups: dict[str, list[Run]], band: str, metric: str, title: str | Non
     return fig
 
 
-def _save(fig: Any, path: Path) -> None:
-    """Write ``fig`` to ``path`` under a temporary name, then rename: all or nothing."""
-    tmp = path.with_name(f".saei-plot-{os.getpid()}.tmp")  # short: path.name may be at NAME_MAX
-    try:
-        fig.savefig(tmp, dpi=120, format=path.suffix[1:].lower())
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise PlotError(f"cannot write {path}: {os_error_reason(exc)}") from None
-    finally:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-
-
 def plot_runs(
     run_dirs: Iterable[str | Path],
     out: str | Path,
@@ -242,35 +191,44 @@ def plot_runs(
     metric: str = "return",
     note: Callable[[str], None] = lambda message: None,
 ) -> dict[str, int]:
-    """Draw the grouped curves of ``run_dirs`` into ``out``; returns the runs drawn per group.
+    """Draw the runs in ``run_dirs`` (each once) into ``out``; returns the runs drawn per group.
 
-    Args:
-        run_dirs: run directories (one given twice is drawn once).
-        out: the figure, as ``--out`` (see :func:`resolve_out`).
-        band: ``minmax``, ``std`` or ``none``: the band across a group's runs.
-        metric: the column of ``metrics.csv`` whose running mean is drawn.
-        note: called with each note (a run left out, a row skipped, ...).
-
-    Raises:
-        PlotError: (a ValueError) bad input; nothing is written then.
+    ``band`` is the band across a group's runs, ``metric`` the column drawn, ``out`` as
+    :func:`resolve_out`, ``note`` as :func:`load_run`. Raises :class:`PlotError` on bad input,
+    having written nothing.
 
     Example:
         >>> import tempfile
         >>> d = Path(tempfile.mkdtemp())
         >>> _ = (d / "metrics.csv").write_text("step,return\\n10,-5.0\\n20,-4.0\\n")
-        >>> list(plot_runs([d], d / "curves.png", title="one run").values())
-        [1]
+        >>> plot_runs([d], d / "curves.png", title="one run")
+        {'...': 1}
     """
     if band not in BANDS:
         raise PlotError(f"unknown band {band!r}; expected one of {', '.join(BANDS)}")
     path = resolve_out(out)
-    runs = [load_run(d, metric) for d in {os.path.realpath(d): d for d in run_dirs}.values()]
-    for message in (m for r in runs for m in r.notes):
-        note(message)
-    groups = _groups([r for r in runs if len(r.steps)])
-    if not groups:
+    unique = {os.path.realpath(d): d for d in run_dirs}.values()
+    runs = [r for r in (load_run(d, metric, note) for d in unique) if len(r.steps)]
+    if not runs:
         raise PlotError(f"no finished episodes with a {metric} in any of the runs")
-    _save(_draw(groups, band, metric, title), path)
+    keys = [(r.algo, (r.env_id or "").replace("/", "-")) for r in runs]
+    labels: dict[tuple[str | None, str], set[str]] = {}  # the variants of each algo and env
+    for r, key in zip(runs, keys, strict=True):
+        if r.from_summary:
+            labels.setdefault(key, set()).add(r.label)
+    groups: dict[str, list[Run]] = {}
+    for r, key in zip(runs, keys, strict=True):
+        same = set() if r.from_summary else labels.get(key, set())
+        groups.setdefault(next(iter(same)) if len(same) == 1 else r.label, []).append(r)
+    fig = _draw(groups, band, metric, title)
+    tmp = path.with_name(f".saei-plot-{os.getpid()}.tmp")  # short: path.name may be at NAME_MAX
+    try:  # all or nothing: under a temporary name, then renamed
+        fig.savefig(tmp, dpi=120, format=path.suffix[1:].lower())
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise PlotError(f"cannot write {path}: {os_error_reason(exc)}") from None
+    finally:
+        tmp.unlink(missing_ok=True)
     return {label: len(members) for label, members in groups.items()}
 
 
@@ -287,8 +245,12 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``saei-plot``; returns the exit status.
 
     Example:
-        >>> main(["no/such/run"])  # prints one error line to stderr
-        2
+        >>> import tempfile
+        >>> d = Path(tempfile.mkdtemp())
+        >>> _ = (d / "metrics.csv").write_text("step,return\\n10,-5.0\\n20,-4.0\\n")
+        >>> main([str(d), "--out", str(d / "curves")])
+        wrote .../curves.png: ... (1 run)
+        0
     """
     parser = _Parser(prog="saei-plot", description="Plot saei-train learning curves.")
     parser.add_argument("dirs", nargs="+", type=Path, help="run directories")
@@ -302,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
         return int(exc.code or 0)
     try:
         out = resolve_out(args.out)
-        counts = plot_runs(args.dirs, out, args.title, args.band, args.metric, note=_note)
+        counts = plot_runs(args.dirs, out, args.title, args.band, args.metric, _note)
     except PlotError as exc:
         print(f"saei-plot: error: {exc}", file=sys.stderr)
         return 2
