@@ -1,22 +1,15 @@
 """MinAtar, five games: PSADPG vs DQN (the paper's Atari claims at CPU scale), resumable.
 
-Each learner is one entry of :data:`LEARNERS`. A part is one learner on one
-game: ours, its seeds batched in one ``saei-train`` (MinAtar's preset,
-:func:`agents.config.minatar_overrides`), then ``saei-eval`` of each run,
-greedy and sampled; SB3's, one seed trained and evaluated by
-``benchmarks/minatar_sb3.py``. Every run goes to ``--frames`` frames (agent
-steps; MinAtar has no frame skip): re-running a command extends the same
-runs (``saei-train --resume``, SB3's checkpoints) and skips the parts whose
-runs are trained and evaluated there. The plan line says how many parts are
-left and the hours they need at the learners' measured rates. ``--jobs N``
-runs N parts at once, longest first, their output in ``OUT/logs/``; Ctrl-C
-stops them all, each run saved where it stopped (SB3: its last checkpoint).
-Then :mod:`benchmarks.minatar_report` reports the runs asked for: the table
-and the claims, the numbers in ``OUT/results-<figure name>.json``, the curves
-in ``--figure`` (default ``OUT/minatar.png``).
+A part is one learner of :data:`LEARNERS` on one game: ours, its seeds batched in one
+``saei-train`` (MinAtar's preset) then ``saei-eval`` of each run, greedy and sampled;
+SB3's, one seed trained and evaluated by ``benchmarks/minatar_sb3.py``. Every run goes to
+``--frames`` frames; re-running extends the same runs and skips finished parts. The plan
+line gives the parts left and their hours at the measured rates. ``--jobs N`` runs N parts
+at once, longest first, their output in ``OUT/logs/``. Then :mod:`benchmarks.minatar_report`
+reports the runs asked for: the table and the claims, the numbers in
+``OUT/results-<figure name>.json``, the curves in ``--figure`` (default ``OUT/minatar.png``).
 
     python benchmarks/learning_minatar.py --frames 500000 --jobs 2   # everything, 2 cores
-    python benchmarks/learning_minatar.py --games Breakout --learners psadpg dqn --frames 20000
     python benchmarks/learning_minatar.py --report-only --learners psadpg dqn \\
         --figure docs/minatar.png                                    # report what exists
 """
@@ -25,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import shlex
 import sys
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -34,29 +28,25 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # `benchmarks` as 
 
 from agents.config import run_name
 from agents.loop import COMPILE_MODES
-from benchmarks import minatar_report
-from benchmarks.runner import eval_command, evaluated, run_parts, train_command, trained_steps
+from benchmarks import minatar_report, runner
+from benchmarks.runner import part_commands
 
 GAMES = ("Breakout", "Asterix", "Freeway", "Seaquest", "SpaceInvaders")
 SB3_GAMES = ("Breakout", "SpaceInvaders")
-#: Evaluation episodes are cut here: MinAtar's envs have no time limit, and a
-#: greedy policy that stalls (a Seaquest sub that never dives) never ends.
+SCREEN_GAMES = ("Breakout", "Freeway", "SpaceInvaders")  # issue 24's screening
+#: Evaluation episodes are cut here: MinAtar's envs have no time limit, and a greedy policy
+#: that stalls (a Seaquest sub that never dives) never ends.
 EVAL_MAX_STEPS = 5_000
 SB3_SCRIPT = Path(__file__).resolve().with_name("minatar_sb3.py")
 
 
 @dataclasses.dataclass(frozen=True)
 class Learner:
-    """One learner: a row per game of the table.
-
-    ``kind`` ``"ours"`` runs ``saei-train ALGO``, ``"sb3"`` ``minatar_sb3.py
-    ALGO`` (an SB3 class), each with ``flags`` (ours: of a run's first
-    invocation). ``seeds`` are 0 to ``seeds - 1``. ``seconds_per_100k``: wall
-    seconds per 100000 frames of one part (ours: all its seeds; SB3: one seed)
-    with two parts on the two cores here (docs/minatar.md, "Budget"): the
-    plan's estimate and ``--jobs``' order. The paper's claims are judged for the
-    ``judged`` learners; a ``probe`` runs only when named in ``--learners``.
-    """
+    """A row per game of the table: ``saei-train ALGO`` (``"ours"``) or ``minatar_sb3.py
+    ALGO`` (``"sb3"``) with ``flags`` (ours: of a run's first invocation), seeds 0 to
+    ``seeds - 1``. ``seconds_per_100k``: wall seconds per 100000 frames of a part (ours: all
+    its seeds) with two parts on two cores (docs/minatar.md, "Budget"). The claims are
+    judged for the ``judged``; a ``probe`` runs only when named in ``--learners``."""
 
     label: str
     kind: Literal["ours", "sb3"]
@@ -69,6 +59,15 @@ class Learner:
     probe: bool = False
 
 
+def _screen(label: str, algo: str, flags: str) -> Learner:
+    """A learner of issue 24's screening: ``saei-train psadpg``, or SB3's ``TD3`` or ``SAC``."""
+    rate = {"psadpg": 1300, "TD3": 1000, "SAC": 1100}[algo]
+    kind: Literal["ours", "sb3"] = "ours" if algo == "psadpg" else "sb3"
+    return Learner(label, kind, algo, tuple(shlex.split(flags)), 3, rate, SCREEN_GAMES, probe=True)
+
+
+EXPECTED, AUTO = "--critic expected", "--ent-coef auto --target-entropy-ratio"
+TD3_SIMPLEX = "--policy saei.integrations.sb3_simplex:SimplexTD3Policy --simplex-floor"
 LEARNERS = {
     "psadpg": Learner("PSADPG (one-hot)", "ours", "psadpg", (), 5, 1620, judged=True),
     "dqn": Learner("DQN", "ours", "dqn", (), 5, 950),
@@ -81,69 +80,35 @@ LEARNERS = {
     "sb3-sac": Learner(
         "SB3 SAC + OneHotReplayBuffer", "sb3", "SAC", (), 3, 1100, SB3_GAMES, probe=True
     ),
-}
-#: The simplex learners' screening (issue 24): 3 seeds, Breakout, Freeway, SpaceInvaders.
-SCREEN_GAMES = ("Breakout", "Freeway", "SpaceInvaders")
-EXPECTED = ("--critic", "expected")
-
-
-def _auto(ratio: float) -> tuple[str, ...]:
-    return ("--ent-coef", "auto", "--target-entropy-ratio", str(ratio))
-
-
-SCREENING = {
-    "psadpg-exp": ("PSADPG expected", EXPECTED),
-    "psadpg-exp-twin": ("PSADPG expected + twin", (*EXPECTED, "--twin-critics")),
-    "psadpg-exp-ent0.3": ("PSADPG expected + alpha auto (0.3 log n)", (*EXPECTED, *_auto(0.3))),
-    "psadpg-exp-ent0.6": ("PSADPG expected + alpha auto (0.6 log n)", (*EXPECTED, *_auto(0.6))),
+    "psadpg-exp": _screen("PSADPG expected", "psadpg", EXPECTED),
+    "psadpg-exp-twin": _screen("PSADPG expected + twin", "psadpg", f"{EXPECTED} --twin-critics"),
+    "psadpg-exp-ent0.3": _screen(
+        "PSADPG expected + alpha auto (0.3 log n)", "psadpg", f"{EXPECTED} {AUTO} 0.3"
+    ),
+    "psadpg-exp-ent0.6": _screen(
+        "PSADPG expected + alpha auto (0.6 log n)", "psadpg", f"{EXPECTED} {AUTO} 0.6"
+    ),
     # Twin critics against the overestimation benchmarks/critic_diagnosis.py measured
-    "psadpg-exp-ent0.6-twin": (
+    "psadpg-exp-ent0.6-twin": _screen(
         "PSADPG expected + alpha auto (0.6 log n) + twin",
-        (*EXPECTED, *_auto(0.6), "--twin-critics"),
+        "psadpg",
+        f"{EXPECTED} {AUTO} 0.6 --twin-critics",
     ),
-    "psadpg-icl-ent": (
-        "PSADPG + ICL + alpha auto (0.89 log n)",
-        ("--store", "interpolated", "--ent-coef", "auto"),
+    "psadpg-icl-ent": _screen(
+        "PSADPG + ICL + alpha auto (0.89 log n)", "psadpg", "--store interpolated --ent-coef auto"
     ),
-}
-LEARNERS |= {
-    name: Learner(label, "ours", "psadpg", flags, 3, 1300, SCREEN_GAMES, probe=True)
-    for name, (label, flags) in SCREENING.items()
-}
-SIMPLEX = "saei.integrations.sb3_simplex:"
-LEARNERS |= {
-    "sb3-td3-simplex": Learner(
-        "SB3 TD3 + SimplexTD3Policy (floor noise)",
-        "sb3",
-        "TD3",
-        ("--policy", SIMPLEX + "SimplexTD3Policy", "--simplex-floor"),
-        3,
-        1000,
-        SCREEN_GAMES,
-        probe=True,
-    ),
+    "sb3-td3-simplex": _screen("SB3 TD3 + SimplexTD3Policy (floor noise)", "TD3", TD3_SIMPLEX),
     # An entropy bonus in the actor's objective (not the target's, unlike PSADPG's), at about
     # the alpha PSADPG's auto rule reached on Breakout (0.12 to 0.18)
-    "sb3-td3-simplex-ent": Learner(
+    "sb3-td3-simplex-ent": _screen(
         "SB3 TD3 + SimplexTD3Policy (floor noise, ent_coef 0.15)",
-        "sb3",
         "TD3",
-        ("--policy", SIMPLEX + "SimplexTD3Policy", "--simplex-floor")
-        + ("--kwargs", '{"policy_kwargs": {"ent_coef": 0.15}}'),
-        3,
-        1000,
-        SCREEN_GAMES,
-        probe=True,
+        TD3_SIMPLEX + """ --kwargs '{"policy_kwargs": {"ent_coef": 0.15}}'""",
     ),
-    "sb3-sac-simplex": Learner(
+    "sb3-sac-simplex": _screen(
         "SB3 SAC + SimplexSACPolicy",
-        "sb3",
         "SAC",
-        ("--policy", SIMPLEX + "SimplexSACPolicy"),
-        3,
-        1100,
-        SCREEN_GAMES,
-        probe=True,
+        "--policy saei.integrations.sb3_simplex:SimplexSACPolicy",
     ),
 }
 
@@ -175,32 +140,37 @@ def plan(args: argparse.Namespace) -> list[Part]:
     """The parts the games, learners and seeds asked for make."""
     parts = []
     for game in args.games:
-        for learner in args.learners:
-            if game not in LEARNERS[learner].games:
-                continue
-            seeds = args.seeds or range(LEARNERS[learner].seeds)
-            if LEARNERS[learner].kind == "sb3":  # one seed per process
-                parts += [Part(learner, game, (s,)) for s in seeds]
-            else:
-                parts.append(Part(learner, game, tuple(seeds)))
+        for learner in (lrn for lrn in args.learners if game in LEARNERS[lrn].games):
+            seeds = tuple(args.seeds or range(LEARNERS[learner].seeds))
+            sb3 = LEARNERS[learner].kind == "sb3"  # one SB3 seed per process
+            parts += [Part(learner, game, g) for g in ([(s,) for s in seeds] if sb3 else [seeds])]
     return parts
 
 
-def done(part: Part, args: argparse.Namespace) -> bool:
-    """Whether every run of ``part`` is at ``--frames`` or beyond, and evaluated there."""
-    return all(
-        trained_steps(run) >= args.frames
-        and all(evaluated(run, m, args.eval_episodes, EVAL_MAX_STEPS) for m in ("greedy", "sample"))
-        for run in run_dirs(args.out, part.learner, part.game, part.seeds)
-    )
+def commands(part: Part, args: argparse.Namespace) -> Iterator[list[str]]:
+    """The commands left to run for ``part``, each made once the one before it has run."""
+    spec, game = LEARNERS[part.learner], env_id(part.game)
+    evals = runner.MODES, args.eval_episodes, EVAL_MAX_STEPS
+    if spec.kind == "ours":
+        flags = ["--checkpoint-every", str(args.checkpoint_every), *spec.flags]
+        out, options = args.out / part.learner, ["--compile", args.compile]
+        yield from part_commands(
+            spec.algo, game, part.seeds, out, args.frames, flags, options, *evals
+        )
+        return
+    (run,) = run_dirs(args.out, part.learner, part.game, part.seeds)
+    if runner.trained_steps(run) < args.frames or not all(
+        runner.evaluated(run, mode, *evals[1:]) for mode in runner.MODES
+    ):
+        argv = [sys.executable, str(SB3_SCRIPT), spec.algo, "--env", game, "--seed"]
+        argv += [str(part.seeds[0]), "--out", str(run), "--total-steps", str(args.frames)]
+        argv += ["--checkpoint-every", str(args.checkpoint_every), "--eval-episodes"]
+        yield [*argv, str(args.eval_episodes), "--max-steps", str(EVAL_MAX_STEPS), *spec.flags]
 
 
 def remaining_seconds(part: Part, args: argparse.Namespace) -> float:
-    """Estimated wall time to take ``part`` from its least advanced run to ``--frames``.
-
-    At the learner's ``seconds_per_100k``, scaled linearly with the seeds in
-    the part (an upper bound: batched seeds share the per-step overhead).
-    """
+    """Wall seconds to take ``part`` from its least advanced run to ``--frames``, at the
+    learner's rate scaled with the seeds in the part (an upper bound for batched seeds)."""
     spec = LEARNERS[part.learner]
     runs = run_dirs(args.out, part.learner, part.game, part.seeds)
     left = max(args.frames - min(map(minatar_report.reached, runs)), 0)
@@ -221,28 +191,6 @@ def plan_line(left: list[float], parts: int, frames: int, jobs: int) -> str:
     )
 
 
-def commands(part: Part, args: argparse.Namespace) -> Iterator[list[str]]:
-    """The commands of ``part``, each made once the one before it has run."""
-    spec = LEARNERS[part.learner]
-    runs = run_dirs(args.out, part.learner, part.game, part.seeds)
-    if spec.kind == "sb3":
-        numbers = f"--total-steps {args.frames} --checkpoint-every {args.checkpoint_every} "
-        numbers += f"--eval-episodes {args.eval_episodes} --max-steps {EVAL_MAX_STEPS}"
-        argv = [sys.executable, str(SB3_SCRIPT), spec.algo, "--env", env_id(part.game)]
-        argv += ["--seed", str(part.seeds[0]), "--out", str(runs[0]), *numbers.split()]
-        yield [*argv, *spec.flags]
-        return
-    flags = ["--checkpoint-every", str(args.checkpoint_every), *spec.flags]
-    options = ["--compile", args.compile]
-    if train := train_command(spec.algo, env_id(part.game), part.seeds, args.out / part.learner,
-                              args.frames, flags, options):  # fmt: skip
-        yield train
-    for run in runs:
-        for mode in ("greedy", "sample"):
-            if evaluation := eval_command(run, mode, args.eval_episodes, EVAL_MAX_STEPS):
-                yield evaluation
-
-
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--games", nargs="+", default=list(GAMES), choices=GAMES)
@@ -253,23 +201,19 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--full-budget", type=int, default=500_000, help="the claims' budget")
     parser.add_argument("--checkpoint-every", type=int, default=10_000)
     parser.add_argument("--eval-episodes", type=int, default=10)
-    parser.add_argument(
-        "--compile", default="auto", choices=COMPILE_MODES, help="saei-train --compile"
-    )
+    parser.add_argument("--compile", default="auto", choices=COMPILE_MODES, help="of saei-train")
     parser.add_argument("--out", type=Path, default=Path("runs/minatar"))
     parser.add_argument("--figure", type=Path, help="learning curves (default OUT/minatar.png)")
     parser.add_argument("--report-only", action="store_true")
     parser.add_argument("--no-report", action="store_true", help="train and evaluate only")
-    parser.add_argument("--jobs", type=int, default=1, help="parts run at once (one per core)")
+    parser.add_argument("--jobs", type=runner.at_least_one, default=1, help="parts run at once")
     args = parser.parse_args(argv)
-    if args.jobs < 1:
-        parser.error(f"--jobs must be at least 1, got {args.jobs}")
     args.figure = args.figure or args.out / "minatar.png"
     return args
 
 
 def report(args: argparse.Namespace, timings: dict[str, float]) -> str:
-    """The report of the runs that the parts asked for have made (:mod:`minatar_report`)."""
+    """The report (:mod:`minatar_report`) of the runs that the parts asked for have made."""
     runs: dict[str, dict[str, list[Path]]] = {game: {} for game in args.games}
     for part in plan(args):
         dirs = run_dirs(args.out, part.learner, part.game, part.seeds)
@@ -287,15 +231,16 @@ def report(args: argparse.Namespace, timings: dict[str, float]) -> str:
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
     parts = plan(args)
-    todo = sorted(
-        (p for p in parts if not done(p, args)), key=lambda p: -remaining_seconds(p, args)
-    )
+    todo = [p for p in parts if next(commands(p, args), None)]
+    todo.sort(key=lambda p: -remaining_seconds(p, args))
     print(plan_line([remaining_seconds(p, args) for p in todo], len(parts), args.frames, args.jobs))
     timings: dict[str, float] = {}
     failed: list[str] = []
     if not args.report_only and todo:
         logs = args.out / "logs" if args.jobs > 1 else None
-        timings, failed = run_parts({p.name(): commands(p, args) for p in todo}, args.jobs, logs)
+        timings, failed = runner.run_parts(
+            {p.name(): commands(p, args) for p in todo}, args.jobs, logs
+        )
     if not args.no_report:
         print(report(args, timings))
     if failed:

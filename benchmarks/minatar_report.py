@@ -1,18 +1,12 @@
 """The MinAtar benchmark's report: the table, the stability measures, the two claims, a figure.
 
-It reads run directories only: each run's ``metrics.csv`` through
-:func:`agents.metrics.read_curve` (as ``saei-plot`` does), its
-``summary.json`` and its ``eval_greedy.json`` / ``eval_sample.json``. On
-each game the learners compare at their equal budget, the frames its least
-advanced run has reached:
-
-- training return: per seed, the mean return of the last 100 episodes ended
-  by then (:func:`agents.metrics.running_mean`);
-- spread over seeds: the standard deviation of that over the seeds;
-- largest drop after peak: the largest fall of that running mean below its
-  running peak, on 50 points up to the budget (:func:`max_drop`);
-- greedy and sampled evaluation: the mean returns of the final policies, of
-  the runs evaluated where they stand (:func:`eval_note` says when not all).
+It reads run directories only: ``metrics.csv`` through :func:`agents.metrics.read_curve` (as
+``saei-plot`` does), ``summary.json``, ``eval_greedy.json`` and ``eval_sample.json``. On each
+game the learners compare at their equal budget, the frames its least advanced run reached:
+the training return is per seed the mean return of the last 100 episodes ended by then; the
+spread over seeds is its standard deviation; the largest drop after peak is the largest fall
+of that running mean below its running peak, on 50 points up to the budget; the evaluations
+are the mean returns of the final policies, of the runs evaluated where they stand.
 """
 
 from __future__ import annotations
@@ -28,12 +22,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.metrics import read_curve, running_mean
-from benchmarks.runner import read_json, trained_steps
+from benchmarks.runner import MODES, markdown, mean_std, read_json, trained_steps
 
 WINDOW = 100  # episodes in the running mean
 POINTS = 50  # of each curve, up to the budget
 REFERENCE = "dqn"  # what the claims judge against
-MODES = ("greedy", "sample")
 Row = dict[str, Any]
 
 
@@ -53,19 +46,11 @@ def running_mean_at(run: Path, grid: NDArray[np.float64]) -> NDArray[np.float64]
 def max_drop(curve: NDArray[np.float64]) -> float:
     """Largest fall of the running mean below its running peak (0 if it never falls).
 
-    Example:
-        >>> max_drop(np.array([0.0, 1, 3, 2, 4, 1, 5])), max_drop(np.array([np.nan, 1.0]))
-        (3.0, 0.0)
+    >>> max_drop(np.array([0.0, 1, 3, 2, 4, 1, 5])), max_drop(np.array([np.nan, 1.0]))
+    (3.0, 0.0)
     """
     c = curve[~np.isnan(curve)]
     return float(np.max(np.maximum.accumulate(c) - c)) if len(c) else math.nan
-
-
-def fmt(values: Sequence[float]) -> str:
-    v = [x for x in values if not math.isnan(x)]
-    if not v:
-        return "n/a"
-    return f"{np.mean(v):.2f} ± {np.std(v):.2f}" if len(v) > 1 else f"{v[0]:.2f}"
 
 
 def evaluations(run: Path) -> dict[str, Any]:
@@ -93,7 +78,7 @@ def summarise(runs: dict[str, list[Path]]) -> tuple[NDArray[np.float64], dict[st
             "cut": {
                 m: [sum(e[m][k] for e in evals if m in e) for k in ("cut_episodes", "episodes")]
                 for m in MODES
-            },  # fmt: skip
+            },
             "curves": curves,
         }
     return grid, rows
@@ -105,36 +90,33 @@ def claims(rows: dict[tuple[str, str], Row], full: int, learner: str, label: str
     if not games:
         return [f"No game has both {label} and DQN runs yet: both claims unclear."]
     budget = min(rows[(g, learner)]["budget"] for g in games)
-    at = "at this budget" if budget < full else "at the full budget"
-    who = "" if learner == "psadpg" else f", judged for {label}"
+    at = (
+        f"{'at this budget' if budget < full else 'at the full budget'} ({budget} frames of {full})"
+    )
+    who, half = "" if learner == "psadpg" else f", judged for {label}", len(games) / 2
     stable, near = [], []
     for g in games:
         p, d = rows[(g, learner)], rows[(g, REFERENCE)]
         stable.append((g, np.mean(p["drop"]), np.mean(d["drop"]), p["spread"], d["spread"]))
         near.append((g, np.mean(p["final"]), np.mean(d["final"]), np.std(d["final"])))
-    n_more_stable = sum(pd < dd and ps <= ds for _, pd, dd, ps, ds in stable)
-    n_less_stable = sum(pd > dd and ps > ds for _, pd, dd, ps, ds in stable)
+    more = sum(pd < dd and ps <= ds for _, pd, dd, ps, ds in stable)
+    less = sum(pd > dd and ps > ds for _, pd, dd, ps, ds in stable)
     detail = "; ".join(
         f"{g}: drop {pd:.2f} vs {dd:.2f}, spread {ps:.2f} vs {ds:.2f}"
         for g, pd, dd, ps, ds in stable
     )
-    half = len(games) / 2
-    verdict = "holds" if n_more_stable > half else "fails" if n_less_stable > half else "unclear"
-    lines = [
-        f'- **"PSADPG performs more stable than DQN"**{who}: {verdict} {at} ({budget} frames '
-        f"of {full}). {label} is more stable (smaller mean largest drop *and* no larger seed "
-        f"spread) on {n_more_stable} of {len(games)} games, less stable on "
-        f"{n_less_stable}. {label} vs DQN — {detail}."
-    ]
+    verdict = "holds" if more > half else "fails" if less > half else "unclear"
     n_near = sum(p >= 0.8 * d or p >= d - s for _, p, d, s in near)
-    detail = "; ".join(f"{g}: {p:.2f} vs {d:.2f} (± {s:.2f})" for g, p, d, s in near)
-    lines.append(
+    near_detail = "; ".join(f"{g}: {p:.2f} vs {d:.2f} (± {s:.2f})" for g, p, d, s in near)
+    return [
+        f'- **"PSADPG performs more stable than DQN"**{who}: {verdict} {at}. {label} is more '
+        f"stable (smaller mean largest drop *and* no larger seed spread) on {more} of "
+        f"{len(games)} games, less stable on {less}. {label} vs DQN — {detail}.",
         f'- **"PSADPG almost achieves the result of DQN"**{who} (read as: its mean final '
         f"return >= 80% of DQN's, or within one DQN seed std): "
-        f"{'holds' if n_near > half else 'fails'} {at} ({budget} frames of {full}); it is on "
-        f"{n_near} of {len(games)} games. Final training return, {label} vs DQN — {detail}."
-    )
-    return lines
+        f"{'holds' if n_near > half else 'fails'} {at}; it is on {n_near} of {len(games)} "
+        f"games. Final training return, {label} vs DQN — {near_detail}.",
+    ]
 
 
 def eval_note(row: Row) -> str:
@@ -142,8 +124,6 @@ def eval_note(row: Row) -> str:
 
     >>> eval_note({"budget": 100000, "seeds": 3, "greedy": [1.0, 2.0], "eval_steps": [500000]})
     ' <!-- evaluated at 500000; 2 of 3 seeds evaluated, the others mid-stage -->'
-    >>> eval_note({"budget": 100000, "seeds": 3, "greedy": [1.0, 2.0, 3.0], "eval_steps": [100000]})
-    ''
     """
     notes = []
     if row["eval_steps"] and row["eval_steps"] != [row["budget"]]:
@@ -157,17 +137,17 @@ def eval_note(row: Row) -> str:
 
 def table(rows: dict[tuple[str, str], Row], labels: dict[str, str]) -> list[str]:
     """The report's table, a line per game and learner, and the evaluation episodes cut short."""
-    out = [
-        "| game | learner | seeds | frames (equal budget) | training return | "
-        "greedy eval | sampled eval | spread over seeds | largest drop after peak |",
-        "|---|---|---|---|---|---|---|---|---|",
+    header = "game | learner | seeds | frames (equal budget) | training return | greedy eval | "
+    header += "sampled eval | spread over seeds | largest drop after peak"
+    cells = [
+        [g, labels[lrn], r["seeds"], r["budget"], mean_std(r["final"]), mean_std(r["greedy"])]
+        + [mean_std(r["sample"]), f"{r['spread']:.2f}", mean_std(r["drop"])]
+        for (g, lrn), r in rows.items()
     ]
-    for (game, learner), r in rows.items():
-        out.append(
-            f"| {game} | {labels[learner]} | {r['seeds']} | {r['budget']} | {fmt(r['final'])} "
-            f"| {fmt(r['greedy'])} | {fmt(r['sample'])} | {r['spread']:.2f} "
-            f"| {fmt(r['drop'])} |" + eval_note(r)
-        )
+    lines = markdown(header, cells)
+    out = lines[:2] + [
+        line + eval_note(r) for line, r in zip(lines[2:], rows.values(), strict=True)
+    ]
     cut = [
         f"{g} {labels[lrn]} {m} {n} of {of}"
         for (g, lrn), r in rows.items()
@@ -189,18 +169,10 @@ def write(
     results: Path,
     timings: dict[str, float],
 ) -> str:
-    """The report of ``runs``: its text; the learning curves with seed bands go to ``figure``,
-    the rows to ``results`` (JSON).
-
-    Args:
-        runs: the run directories that have reached a frame, by game and learner.
-        labels: each learner's name in the tables.
-        judged: the learners the paper's claims are judged for (against ``dqn``).
-        full_budget: the frames the claims are meant for.
-        figure: where the figure goes.
-        results: where the rows go.
-        timings: wall seconds of the parts run just now, listed at the end.
-    """
+    """The report of ``runs`` (by game and learner, the runs that have reached a frame): its
+    text, with the claims judged for the ``judged`` learners against DQN at ``full_budget``
+    and the wall seconds of the parts run just now (``timings``); the learning curves with
+    seed bands go to ``figure``, the rows to ``results`` (JSON). ``labels`` name the learners."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -230,9 +202,8 @@ def write(
     figure.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(figure, dpi=110)
     plt.close(fig)
-    results.write_text(
-        json.dumps({f"{g}/{lrn}": r for (g, lrn), r in rows.items()}, indent=1) + "\n"
-    )
+    numbers = {f"{g}/{lrn}": r for (g, lrn), r in rows.items()}
+    results.write_text(json.dumps(numbers, indent=1) + "\n")
     out = table(rows, labels)
     for learner in [lrn for lrn in judged if any(k[1] == lrn for k in rows)] or judged[:1]:
         out += ["", *claims(rows, full_budget, learner, labels[learner])]

@@ -1,29 +1,34 @@
 """Benchmark parts: commands that resume where their runs stand, run ``jobs`` at a time.
 
-A part is a name and the commands that bring its runs to their budget, run
-in order: one ``saei-train ... --resume`` (a learner's seeds batched in one
-process; see :func:`train_command`), or a script that resumes through SB3's
-own checkpoints, then the evaluations (:func:`eval_command`). Re-running a
-benchmark runs only what is missing. :func:`run_parts` runs parts in
-parallel threads, each command one ``subprocess.run``. A Ctrl-C reaches
-every command, as they share the terminal's process group, and
-``saei-train`` saves its checkpoints on it.
+A part is a name and its commands, run in order: one ``saei-train ... --resume`` for a
+learner's seeds, or a script that resumes through SB3's own checkpoints, then the
+evaluations (:func:`part_commands`). Re-running a benchmark runs only what is missing. A
+Ctrl-C reaches every command (they share the terminal's process group); ``saei-train``
+saves its checkpoints on it. Also the tables the benchmarks' reports share.
 """
 
 from __future__ import annotations
 
+import argparse
 import concurrent.futures
 import contextlib
 import json
+import math
 import shlex
 import subprocess
 import sys
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from agents.evaluate import MAX_EVAL_STEPS
+from agents.plot import plot_runs
 from agents.train import default_out
+
+MODES = ("greedy", "sample")  # the evaluations of a MinAtar run
 
 
 def read_json(path: Path) -> Any:
@@ -37,7 +42,15 @@ def trained_steps(run: Path) -> int:
     return int(summary["total_steps"]) if summary else 0
 
 
-def train_command(
+def evaluated(run: Path, mode: str, episodes: int, max_steps: int) -> bool:
+    """Whether ``run/eval_MODE.json`` holds ``episodes`` episodes cut at ``max_steps`` of
+    the run where it stands."""
+    found = read_json(run / f"eval_{mode}.json")
+    wanted = (trained_steps(run), episodes, max_steps)
+    return bool(found) and (found["trained_steps"], found["episodes"], found["max_steps"]) == wanted
+
+
+def part_commands(
     algo: str,
     env_id: str,
     seeds: Sequence[int],
@@ -45,55 +58,52 @@ def train_command(
     steps: int,
     flags: Sequence[str] = (),
     options: Sequence[str] = (),
-) -> list[str] | None:
-    """The ``saei-train`` command that takes the runs of ``seeds`` in ``out`` to ``steps``.
+    modes: Sequence[str] = ("greedy",),
+    episodes: int = 10,
+    max_steps: int = MAX_EVAL_STEPS,
+) -> Iterator[list[str]]:
+    """The commands that take the runs of ``seeds`` in ``out`` to ``steps``, then evaluate them.
 
-    ``None`` when every run is there already; ``--resume`` when every run has
-    a checkpoint; else a fresh start with the config ``flags`` (and
-    ``--overwrite`` when a run was killed before its first checkpoint).
-    ``options`` (``--compile MODE``, ...) go to every invocation.
+    One ``saei-train`` unless every run is there: ``--resume`` when every run has a
+    checkpoint, else a fresh start with the config ``flags`` (and ``--overwrite`` when a
+    run was killed before its first checkpoint); ``options`` go to every invocation. Then
+    ``saei-eval`` for each run and mode not :func:`evaluated`, checked once the command
+    before has run.
 
     Example:
-        >>> argv = train_command("dqn", "CartPole-v1", [0, 1], Path("x"), 1000, ["--lr", "0.1"])
+        >>> argv = next(part_commands("dqn", "CartPole-v1", [0, 1], Path("x"), 9, ["--lr", "1"]))
         >>> shlex.join(argv[4:])
-        '--env CartPole-v1 --seeds 0 1 --out x --total-steps 1000 --no-progress --lr 0.1'
+        '--env CartPole-v1 --seeds 0 1 --out x --total-steps 9 --no-progress --lr 1'
     """
     runs = [default_out(algo, env_id, s, out) for s in seeds]
-    if all(trained_steps(run) >= steps for run in runs):
-        return None
-    argv = [sys.executable, "-m", "agents.train", algo, "--env", env_id, "--seeds"]
-    argv += [*map(str, seeds), "--out", str(out), "--total-steps", str(steps), "--no-progress"]
-    if all((run / "checkpoint.pt").is_file() for run in runs):
-        return [*argv, "--resume", *options]
-    return [*argv, *flags, *options, *(["--overwrite"] if any(r.exists() for r in runs) else [])]
-
-
-def evaluated(run: Path, mode: str, episodes: int, max_steps: int) -> bool:
-    """Whether ``run/eval_MODE.json`` holds ``episodes`` episodes cut at ``max_steps`` of the
-    run where it stands (``saei-eval`` writes it; so does ``minatar_sb3.py``)."""
-    found = read_json(run / f"eval_{mode}.json")
-    wanted = (trained_steps(run), episodes, max_steps)
-    return bool(found) and (found["trained_steps"], found["episodes"], found["max_steps"]) == wanted
-
-
-def eval_command(run: Path, mode: str, episodes: int, max_steps: int) -> list[str] | None:
-    """The ``saei-eval`` command for ``run``; ``None`` when :func:`evaluated` already."""
-    if evaluated(run, mode, episodes, max_steps):
-        return None
-    argv = [sys.executable, "-m", "agents.evaluate", str(run), "--mode", mode]
-    return [*argv, "--episodes", str(episodes), "--max-steps", str(max_steps)]
+    if any(trained_steps(run) < steps for run in runs):
+        argv = [sys.executable, "-m", "agents.train", algo, "--env", env_id, "--seeds"]
+        argv += [*map(str, seeds), "--out", str(out), "--total-steps", str(steps), "--no-progress"]
+        if all((run / "checkpoint.pt").is_file() for run in runs):
+            yield [*argv, "--resume", *options]
+        else:
+            fresh = ["--overwrite"] if any(run.exists() for run in runs) else []
+            yield [*argv, *flags, *options, *fresh]
+    for run in runs:
+        for mode in modes:
+            if not evaluated(run, mode, episodes, max_steps):
+                argv = [sys.executable, "-m", "agents.evaluate", str(run), "--mode", mode]
+                yield [*argv, "--episodes", str(episodes), "--max-steps", str(max_steps)]
 
 
 def _run_part(name: str, commands: Iterable[Sequence[str]], logs: Path | None) -> float | None:
-    """Run ``commands`` in order, each made once the one before has ended; the wall seconds,
-    or ``None`` at the first that fails."""
+    """Run ``commands`` in order; the wall seconds, or ``None`` at the first that fails."""
     start = time.perf_counter()
-    log = logs / f"{name.replace(' ', '_')}.log" if logs else None
-    with open(log, "a") if log else contextlib.nullcontext() as out:
+    with (
+        open(logs / f"{name.replace(' ', '_')}.log", "a")
+        if logs
+        else contextlib.nullcontext() as out
+    ):
         for argv in commands:
             print(f"[{name}] $ {shlex.join(['python', *argv[1:]])}", flush=True)
-            done = subprocess.run(argv, stdout=out, stderr=subprocess.STDOUT if out else None)
-            if done.returncode:
+            if subprocess.run(
+                argv, stdout=out, stderr=subprocess.STDOUT if out else None
+            ).returncode:
                 print(f"[failed] {name}", flush=True)
                 return None
     print(f"[done] {name}: {time.perf_counter() - start:.0f} s", flush=True)
@@ -103,13 +113,13 @@ def _run_part(name: str, commands: Iterable[Sequence[str]], logs: Path | None) -
 def run_parts(
     parts: Mapping[str, Iterable[Sequence[str]]], jobs: int = 1, logs: Path | None = None
 ) -> tuple[dict[str, float], list[str]]:
-    """Run each part's commands, ``jobs`` parts at a time, starting them in the order given.
+    """Run each part's commands, ``jobs`` parts at a time, started in the order given.
 
-    A part stops at its first failing command. With ``logs`` a part's output
-    goes to ``logs/NAME.log``. On Ctrl-C no further part starts, the running
-    commands end (interrupted too), then ``KeyboardInterrupt`` goes on. Parts
-    run in worker threads even with ``jobs=1``: in the main thread,
-    ``subprocess.run`` kills its command 0.25 s after a Ctrl-C, mid-save.
+    A part stops at its first failing command; with ``logs`` its output goes to
+    ``logs/NAME.log``. On Ctrl-C no further part starts, the running commands end
+    (interrupted too), then ``KeyboardInterrupt`` goes on. Parts run in worker threads
+    even with ``jobs=1``: in the main thread, ``subprocess.run`` kills its command 0.25 s
+    after a Ctrl-C, mid-save.
 
     Returns:
         The wall seconds of each part that ended well, and the names of those that failed.
@@ -131,3 +141,62 @@ def run_parts(
             raise
     seconds = {name: t for name, t in zip(parts, took, strict=True) if t is not None}
     return seconds, [name for name in parts if name not in seconds]
+
+
+def at_least_one(text: str) -> int:
+    """An ``argparse`` type: an integer of at least 1."""
+    if (value := int(text)) < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def mean_std(values: Iterable[float | None], digits: int = 2) -> str:
+    """``mean ± std`` of the values that are numbers; one alone is itself, none ``n/a``.
+
+    >>> mean_std([1.0, 2.0, math.nan]), mean_std([3.0, None], 1), mean_std([])
+    ('1.50 ± 0.50', '3.0', 'n/a')
+    """
+    v = [x for x in values if x is not None and not math.isnan(x)]
+    if len(v) < 2:
+        return f"{v[0]:.{digits}f}" if v else "n/a"
+    return f"{np.mean(v):.{digits}f} ± {np.std(v):.{digits}f}"
+
+
+def markdown(header: str, rows: Iterable[Sequence[object]]) -> list[str]:
+    """The lines of a markdown table; ``header`` its cells joined by `` | ``.
+
+    >>> markdown("a | b", [[1, "x"]])
+    ['| a | b |', '|---|---|', '| 1 | x |']
+    """
+    cells = [" | ".join(map(str, row)) for row in rows]
+    return [f"| {header} |", "|" + "---|" * len(header.split(" | ")), *(f"| {c} |" for c in cells)]
+
+
+def runs_report(
+    runs: Mapping[str, Sequence[Path]], steps: int, episodes: int, head: str, figure: Path
+) -> str:
+    """``head`` and a row per variant of its runs trained to ``steps`` and evaluated greedily
+    there with ``episodes``, into ``results.md`` beside ``figure``, which gets their curves
+    (titled with ``head`` up to its first comma)."""
+    rows, drawn = [], []
+    for variant, dirs in runs.items():
+        done = [d for d in dirs if trained_steps(d) == steps]
+        if not (done := [d for d in done if evaluated(d, "greedy", episodes, MAX_EVAL_STEPS)]):
+            continue
+        drawn += done
+        summary = [read_json(run / "summary.json") for run in done]
+        train = [s["final_mean_return_100"] for s in summary]
+        greedy = [read_json(run / "eval_greedy.json")["mean_return"] for run in done]
+        per = "; ".join(f"{mean_std([t], 1)} / {g:.1f}" for t, g in zip(train, greedy, strict=True))
+        rows.append([variant, len(done), sum(s["episodes"] for s in summary), mean_std(train, 1)])
+        rows[-1] += [mean_std(greedy, 1), per, f"{sum(s['env_steps_per_s'] for s in summary):.0f}"]
+        rows[-1] += [f"{max(s['wall_time_s'] for s in summary):.0f} s"]
+    header = "variant | seeds | episodes | training mean return of the last 100 (over seeds) | "
+    header += "greedy eval (over seeds) | per seed (train / eval) | env steps/s | wall time"
+    text = "\n".join([head, "", *markdown(header, rows)]) + "\n"
+    (figure.parent / "results.md").write_text(text)
+    try:
+        plot_runs(drawn, figure, head.split(",")[0])
+        return text + f"figure: {figure}"
+    except ValueError as exc:  # no finished episode in any run
+        return text + f"no figure: {exc}"

@@ -85,12 +85,10 @@ def test_a_part_resumes_its_runs_and_is_done_once_trained_and_evaluated_there(tm
         _run(run, [500], [1.0]).joinpath("checkpoint.pt").write_bytes(b"")
     resume = next(bench.commands(part, args))
     assert "--resume" in resume and "interpolated" not in resume  # the runs keep their config
-    assert not bench.done(part, args)
     for run in runs:
         _run(run, [1000], [1.0], evals={"greedy": _eval(1000, 1.0), "sample": _eval(1000, 1.0)})
-    assert bench.done(part, args) and list(bench.commands(part, args)) == []
+    assert list(bench.commands(part, args)) == []  # done
     _run(runs[1], [1000], [1.0], evals={"greedy": _eval(1000, 1.0, episodes=3)})
-    assert not bench.done(part, args)
     (again,) = bench.commands(part, args)  # only what is missing: run 1's greedy evaluation
     assert again[3:6] == [str(runs[1]), "--mode", "greedy"]
 
@@ -124,7 +122,7 @@ def test_a_learner_variant_is_one_table_entry(tmp_path, monkeypatch):
 def test_jobs_below_one_is_refused(tmp_path, capsys):
     with pytest.raises(SystemExit) as stop:
         _args(tmp_path, "--jobs", "0")
-    assert stop.value.code == 2 and "--jobs must be at least 1, got 0" in capsys.readouterr().err
+    assert stop.value.code == 2 and "argument --jobs: must be at least 1, got 0" in capsys.readouterr().err
     assert not tmp_path.joinpath("minatar.png").exists()
 
 
