@@ -1,17 +1,11 @@
-"""Thin PyTorch learners on the surrogate agent-environment interface.
+"""Thin PyTorch learners on the surrogate agent-environment interface; ``saei`` never imports them.
 
-``agents`` imports :mod:`saei`, never the reverse. Two algorithms share one
-training loop (:mod:`agents.loop`), replay (:mod:`agents.replay`), networks
-(:mod:`agents.networks`) and CLI (:mod:`agents.train`):
-
-- :class:`agents.psadpg.PSADPG`: DDPG on ``saei.SurrogateProbabilityEnv`` with
-  a softmax actor (Wang & Jing, Algorithm 1);
-- :class:`agents.dqn.DQN`: the DQN baseline with the same torso and defaults.
+:class:`agents.psadpg.PSADPG` (DDPG on ``saei.SurrogateProbabilityEnv`` with a softmax
+actor, Wang & Jing's Algorithm 1) and :class:`agents.dqn.DQN` (the baseline, same torso
+and defaults) share one training loop, replay, networks and CLI (:mod:`agents.train`).
 
 Example:
     >>> from agents.config import make_config
     >>> make_config("psadpg").env_id
     'Acrobot-v1'
 """
-
-__all__: list[str] = []

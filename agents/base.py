@@ -1,14 +1,10 @@
-"""What the training loop needs from an algorithm, for K seeds at once.
+"""What the training loop needs from an algorithm, for K seeds at once (K = 1 included).
 
-PSADPG and DQN share the loop, replay, networks and logging; they differ only
-in :meth:`Agent.act` (action selection), :meth:`Agent.stored_action` (what
-goes into the replay), :meth:`Agent.learn` and :meth:`Agent.sync_target`.
-:meth:`Agent.learn` is the whole update, written once as a function of the
-parameters, the optimiser state and the batch (``torch.func``, see
-:mod:`agents.descent`): eager as it stands, or one ``torch.compile`` graph.
-Everything an agent holds is per seed: parameters (the ensemble layers'
-slices), optimiser state (Adam is elementwise), the exploration generator.
-One seed is K = 1 through the same code.
+PSADPG and DQN differ only in :meth:`Agent.act`, :meth:`Agent.stored_action` (what the
+replay keeps), :meth:`Agent.learn` and :meth:`Agent.sync_target`. :meth:`Agent.learn` is
+the whole update as a function of the parameters, the optimiser state and the batch
+(:mod:`agents.descent`): eager, or one ``torch.compile`` graph. All an agent holds is per
+seed: the ensemble layers' slices, the optimiser state, the exploration generator.
 """
 
 from __future__ import annotations
@@ -40,8 +36,8 @@ def td_loss(q: torch.Tensor, target: torch.Tensor, huber: bool) -> torch.Tensor:
 class Agent:
     """Base class: seeds, devices, optimiser steps and per-seed state dicts.
 
-    Subclasses set ``algo`` and build their networks in :meth:`build`, filling
-    ``self.modules`` / ``self.optimizers`` (saved in checkpoints by name).
+    Subclasses set ``algo`` and fill ``self.modules`` / ``self.optimizers`` (saved in
+    checkpoints by name) in :meth:`build`.
 
     Args:
         cfg: the algorithm's config (``cfg.seed`` is ignored: ``seeds`` rule).
@@ -50,6 +46,13 @@ class Agent:
         n_actions: number of task actions.
         action_start: the task space's ``start`` (task action = index + start).
         device: where the networks live.
+
+    Example:
+        >>> from agents.config import make_config
+        >>> from agents.dqn import DQN
+        >>> agent = DQN(make_config("dqn"), [3, 4], gym.spaces.Box(-1, 1, (4,)), 2)
+        >>> sorted(agent.state_dict(1)), agent.state_dict(1)["modules"]["q"]["fc.weight"].shape
+        (['modules', 'optimizers', 'rng'], torch.Size([1, 4, 64]))
     """
 
     algo: ClassVar[str] = ""
@@ -67,8 +70,6 @@ class Agent:
         action_start: int = 0,
         device: torch.device | str = "cpu",
     ) -> None:
-        if len(seeds) == 0:
-            raise ValueError("at least one seed is needed")
         self.cfg = cfg
         self.seeds = [int(s) for s in seeds]
         self.k = len(self.seeds)
@@ -94,40 +95,27 @@ class Agent:
         return [torch_generator(s, stream) for s in self.seeds]
 
     def make_optimizer(self, module: torch.nn.Module, lr: float = 0.0) -> torch.optim.Optimizer:
-        """The configured optimiser with learning rate ``lr`` (0: the configured ``lr``).
-
-        ``adam``: Adam, fused kernel. ``rmsprop``: centered RMSProp with
-        MinAtar's ``alpha`` and ``eps``. Both are elementwise, so the seeds'
-        slices stay independent.
-        """
-        rate = lr or self.cfg.lr
+        """Fused Adam, or RMSProp with MinAtar's settings; ``lr`` 0 is the configured ``lr``."""
+        params, rate = module.parameters(), lr or self.cfg.lr
         if self.cfg.optimizer == "rmsprop":
             return torch.optim.RMSprop(
-                module.parameters(),
-                lr=rate,
-                alpha=RMSPROP_ALPHA,
-                eps=RMSPROP_EPS,
-                centered=RMSPROP_CENTERED,
+                params, rate, RMSPROP_ALPHA, RMSPROP_EPS, centered=RMSPROP_CENTERED
             )
-        return torch.optim.Adam(module.parameters(), lr=rate, fused=True)
+        return torch.optim.Adam(params, lr=rate, fused=True)
 
     def descend(
         self, optimizer: torch.optim.Optimizer, module: torch.nn.Module, loss_fn: LossFn
     ) -> Any:
-        """One optimiser step of ``module`` on ``loss_fn`` (:func:`agents.descent.descend`).
-
-        Clipped per seed at ``grad_clip``; returns ``loss_fn``'s second output.
-        """
+        """:func:`agents.descent.descend`, clipped per seed at ``grad_clip``."""
         return descend(optimizer, module, loss_fn, self.cfg.grad_clip, self.optimizer_step)
 
     def obs_tensor(self, obs: np.ndarray) -> torch.Tensor:
         """``(K, *obs_shape)`` observations as a ``(K, 1, *obs_shape)`` tensor on the device."""
         return torch.from_numpy(np.ascontiguousarray(obs)).to(self.device).unsqueeze(1)
 
-    # --- algorithm interface -------------------------------------------------
     def stored_action_shape(self) -> tuple[int, ...]:
-        """Shape of one stored action: ``(n,)`` for a surrogate agent, ``()`` (an index) else."""
-        return (self.n_actions,) if self.surrogate else ()
+        """Shape of one stored action (``()``: an index)."""
+        return ()
 
     def act(self, obs: np.ndarray, eps: float) -> np.ndarray:
         """One action per seed for observations ``(K, ...)``, with exploration ``eps``."""
@@ -138,20 +126,12 @@ class Agent:
         return {}
 
     def stored_action(self, task_actions: np.ndarray, probs: np.ndarray | None) -> np.ndarray:
-        """What the replay stores, per seed, given the task actions the envs received.
-
-        ``probs`` are the probability vectors the surrogate envs sampled from
-        (``None`` where the agent acts on the task env itself).
-        """
+        """What the replay keeps, per seed, of the task actions and (surrogate envs) their probs."""
         raise NotImplementedError
 
     def update(self, batch: Any) -> dict[str, torch.Tensor]:
-        """One gradient step per seed; returns per-seed losses ``(K,)`` by name.
-
-        Draws :meth:`learn_inputs` (NumPy generators: outside any compiled
-        graph, in the same order in every mode), then runs :meth:`learn`.
-        """
-        inputs = self.learn_inputs(batch)
+        """One gradient step per seed: :meth:`learn` on :meth:`learn_inputs`; losses ``(K,)``."""
+        inputs = self.learn_inputs(batch)  # NumPy draws, outside any compiled graph
         with torch.no_grad():  # torch.func takes the gradients; nothing else needs a graph
             return self.learn(batch, *inputs)
 
@@ -175,7 +155,6 @@ class Agent:
         """Seed 0's obs -> action for :meth:`wrap_env`'s env, without exploration noise."""
         raise NotImplementedError
 
-    # --- checkpoints ---------------------------------------------------------
     def state_dict(self, k: int) -> dict[str, Any]:
         """Seed ``k``'s networks, optimiser state and exploration generator."""
         return {
@@ -187,10 +166,7 @@ class Agent:
         }
 
     def load_state_dicts(self, states: Sequence[dict[str, Any]], optimizers: bool = True) -> None:
-        """Restore one :meth:`state_dict` per seed (parameters copied in place).
-
-        ``optimizers=False`` loads the networks only (enough for evaluation).
-        """
+        """Restore one :meth:`state_dict` per seed in place; ``optimizers=False``: networks only."""
         if len(states) != self.k:
             raise ValueError(f"expected {self.k} seed states, got {len(states)}")
         for name, m in self.modules.items():
@@ -211,9 +187,7 @@ def make_agent(
     env: gym.Env[Any, Any],
     device: torch.device | str = "cpu",
 ) -> Agent:
-    """Build the agents of ``algo`` for ``seeds`` on the (single) task env ``env``'s spaces.
-
-    The algorithm's class comes from :data:`agents.config.REGISTRY`.
+    """The agents of ``algo`` (:data:`agents.config.REGISTRY`) for ``seeds`` on ``env``'s spaces.
 
     Example:
         >>> from agents.config import make_config
@@ -225,6 +199,3 @@ def make_agent(
     cls = REGISTRY[algo].agent_class()
     agent: Agent = cls(cfg, seeds, env.observation_space, int(space.n), int(space.start), device)
     return agent
-
-
-__all__ = ["Agent", "make_agent", "td_loss"]

@@ -1,11 +1,10 @@
 """One optimiser step as a function of tensors, the same eager and inside ``torch.compile``.
 
-:func:`descend` takes the gradient of a loss written over a parameter dict
-with ``torch.func`` (no ``.grad``, no autograd graph kept), clips it per seed
-and applies torch.optim's own update rule (its functional ``adam`` /
-``rmsprop``) to the parameters and the state tensors the optimiser keeps in
-``optimizer.state``, so its ``state_dict`` is what ``optimizer.step()`` would
-leave. Nothing here breaks a ``torch.compile(fullgraph=True)`` graph.
+:func:`descend` takes the gradient of a loss over a parameter dict with ``torch.func``
+(no ``.grad``, no autograd graph kept), clips it per seed and applies torch.optim's own
+functional ``adam`` / ``rmsprop`` to the parameters and ``optimizer.state``, so the
+``state_dict`` is what ``optimizer.step()`` would leave. Nothing here breaks a
+``torch.compile(fullgraph=True)`` graph.
 """
 
 from __future__ import annotations
@@ -57,10 +56,8 @@ def optimizer_step(
 ) -> None:
     """``optimizer``'s update (Adam or RMSprop, one param group) of ``params`` by ``grads``.
 
-    Runs torch's functional update over ``optimizer.state``'s tensors
-    (:func:`prepare_state` must have created them). Inside ``torch.compile``
-    the fused Adam kernel (which Dynamo does not trace) gives way to the
-    unfused one: the same rule, rounded differently.
+    Needs :func:`prepare_state`'s tensors. Inside ``torch.compile`` the fused Adam kernel
+    (which Dynamo does not trace) gives way to the unfused one, rounded differently.
 
     Example:
         >>> p = torch.nn.Parameter(torch.zeros(2))
@@ -125,11 +122,9 @@ def descend(
 ) -> Any:
     """One ``step`` of ``module``'s trainable parameters on ``loss_fn``; returns its second output.
 
-    ``loss_fn(params)`` runs the module with ``params`` in place of its own
-    (``torch.func.functional_call``); its gradient is taken for those alone,
-    so a loss that also runs through another network leaves that one alone.
-    Each seed's parameters only enter its own loss, so the gradient of the
-    sum is each seed's own; ``max_norm`` > 0 clips it per seed.
+    ``loss_fn(params)`` runs the module on ``params`` (``torch.func.functional_call``); only
+    those get a gradient, so other networks it runs through stay fixed. ``max_norm`` > 0
+    clips it per seed.
 
     Example:
         >>> from torch.func import functional_call
@@ -137,7 +132,7 @@ def descend(
         >>> opt = torch.optim.Adam(net.parameters(), lr=0.1)
         >>> prepare_state(opt)
         >>> def loss_fn(params):
-        ...     loss = functional_call(net, params, (torch.ones(4, 2),)).pow(2).mean()
+        ...     loss = (functional_call(net, params, (torch.ones(4, 2),)) - 10).pow(2).mean()
         ...     return loss, loss
         >>> first = descend(opt, net, loss_fn)
         >>> bool(descend(opt, net, loss_fn) < first)
@@ -153,22 +148,3 @@ def descend(
     with torch.no_grad():  # the parameters and the state are updated in place
         step(optimizer, list(params.values()), flat)
     return aux
-
-
-def submodule_params(
-    params: dict[str, torch.Tensor], module: torch.nn.Module, sub: torch.nn.Module
-) -> dict[str, torch.Tensor]:
-    """The entries of ``module``'s parameter dict ``params`` that belong to its submodule ``sub``.
-
-    Keyed as ``sub.named_parameters()`` names them, for ``functional_call(sub, ...)``.
-
-    Example:
-        >>> net = torch.nn.Sequential(torch.nn.Linear(2, 3), torch.nn.Linear(3, 1))
-        >>> sorted(submodule_params(dict(net.named_parameters()), net, net[1]))
-        ['bias', 'weight']
-    """
-    prefix = next(name for name, m in module.named_modules() if m is sub) + "."
-    return {name[len(prefix) :]: p for name, p in params.items() if name.startswith(prefix)}
-
-
-__all__ = ["LossFn", "descend", "optimizer_step", "prepare_state", "submodule_params"]

@@ -26,8 +26,7 @@ class DQN(Agent):
         >>> from agents.config import DQNConfig
         >>> env = gym.make("Acrobot-v1")
         >>> agent = DQN(DQNConfig(), [0, 1, 2], env.observation_space, 3)
-        >>> obs = np.stack([env.reset(seed=s)[0] for s in range(3)])
-        >>> agent.act(obs, eps=0.0).shape
+        >>> agent.act(np.stack([env.reset(seed=s)[0] for s in range(3)]), eps=0.0).shape
         (3,)
     """
 
@@ -36,11 +35,11 @@ class DQN(Agent):
     cfg: DQNConfig
 
     def build(self) -> None:
-        """The networks, their targets and optimisers."""
-        cfg, obs_space = self.cfg, self.obs_space
+        cfg = self.cfg
         self.q = QNetwork(
-            self.generators(0), obs_space, cfg.hidden, self.n_actions, cfg.dueling
-        ).to(self.device)
+            self.generators(0), self.obs_space, cfg.hidden, self.n_actions, cfg.dueling
+        )
+        self.q.to(self.device)
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
         self.opt = self.make_optimizer(self.q)
         self.modules = {"q": self.q, "q_target": self.q_target}
@@ -51,8 +50,8 @@ class DQN(Agent):
 
         Example:
             >>> import gymnasium as gym
-            >>> from agents.config import DQNConfig
-            >>> agent = DQN(DQNConfig(), [0], gym.make("CartPole-v1").observation_space, 2)
+            >>> from agents.config import make_config
+            >>> agent = DQN(make_config("dqn"), [0], gym.spaces.Box(-1, 1, (4,)), 2)
             >>> agent.greedy(torch.zeros(1, 5, 4)).shape
             (1, 5)
         """
@@ -62,15 +61,12 @@ class DQN(Agent):
 
     def act(self, obs: np.ndarray, eps: float) -> np.ndarray:
         """Epsilon-greedy task actions ``(K,)``; each seed draws from its own generator."""
-        explore = [eps > 0.0 and rng.random() < eps for rng in self.rngs]
-        actions = np.empty(self.k, dtype=np.int64)
-        for k, rng in enumerate(self.rngs):
-            if explore[k]:
-                actions[k] = rng.integers(self.n_actions)
-        if not all(explore):
-            greedy = self.greedy(self.obs_tensor(obs))[:, 0]
-            keep = ~np.asarray(explore)
-            actions[keep] = greedy[keep]
+        explore = np.array([eps > 0.0 and rng.random() < eps for rng in self.rngs])
+        actions = np.zeros(self.k, np.int64)
+        if not explore.all():  # no forward pass while every seed explores
+            actions = self.greedy(self.obs_tensor(obs))[:, 0]
+        for k in np.flatnonzero(explore):
+            actions[k] = self.rngs[k].integers(self.n_actions)
         return actions + self.action_start
 
     def stored_action(self, task_actions: np.ndarray, probs: np.ndarray | None) -> np.ndarray:
@@ -107,11 +103,7 @@ class DQN(Agent):
         def act(obs: Any) -> int:
             if eps > 0.0 and rng.random() < eps:
                 return int(rng.integers(self.n_actions)) + self.action_start
-            return (
-                int(self.greedy(self.obs_tensor(np.asarray(obs)[None]))[0, 0]) + self.action_start
-            )
+            greedy = self.greedy(self.obs_tensor(np.asarray(obs)[None]))
+            return int(greedy[0, 0]) + self.action_start
 
         return act
-
-
-__all__ = ["DQN"]

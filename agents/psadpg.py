@@ -1,47 +1,23 @@
 """PSADPG: probability surrogate action deterministic policy gradient.
 
-Wang & Jing, Algorithm 1: DDPG where the action is the probability vector p
-emitted by a softmax actor. The agent acts only through
-``saei.SurrogateProbabilityEnv``, which samples the task action from p; the
-agent explores by mixing p with the uniform distribution,
-p' = (1 - eps) p + eps / n (so the env's hidden sampling draws a uniform action
-with probability eps), and stores the one-hot of the action the env actually
-sampled (read from ``info["task_action"]``), as the paper does.
+Wang & Jing, Algorithm 1: DDPG where the action is the probability vector p of a
+softmax actor, acting only through ``saei.SurrogateProbabilityEnv``, which samples the
+task action from p. The agent explores with p' = (1 - eps) p + eps / n and stores the
+one-hot of the action the env sampled (``info["task_action"]``). Corrections to the
+paper (``docs/results.md``): the target stops only at termination,
+``y = r + gamma**k * (1 - terminated) * Q'(s', mu'(s'))``, and the default ``concat``
+critic has a nonlinearity after the merge (read literally it is linear in p, see
+:mod:`agents.networks`). On frames the actor reads the critic's conv encoder with
+gradients stopped (DrQ, SAC-AE).
 
-``store="interpolated"`` is DA-AC's interpolated critic learning (ICL; He,
-Mahmood & White, "Distributions as Actions", ICLR 2026, arXiv 2506.16608):
-each transition keeps both the probability vector p the env sampled from
-(``info["action_probs"]``, the distribution parameters U_t acted with) and the
-one-hot of the sampled action (U_{A_t}, the parameters of the deterministic
-distribution at A_t); every critic update trains Q on the point
-``w * p + (1 - w) * onehot(a)`` with ``w ~ U[0, 1]`` drawn afresh for each
-sampled transition (from the seed's own generator, saved in checkpoints),
-against the usual target ``r + gamma * Q'(s', mu'(s'))``. The actor update is
-unchanged. Unlike DA-AC this keeps PSADPG's single critic, actor target
-network and hard target copies (DA-AC is built on TD3: twin critics, delayed
-actor updates, target smoothing, no actor target).
-
-Corrections to the paper, also noted in ``docs/results.md``:
-
-- the target bootstraps through truncation and stops only at termination,
-  ``y = r + gamma**k * (1 - terminated) * Q'(s', mu'(s'))``; Algorithm 1 has no
-  done handling at all;
-- the paper's ``concat`` critic, read literally, is linear in p with a
-  state-independent slope (see :mod:`agents.networks`), so ``concat`` (the
-  default) has a nonlinearity after the merge; ``expected``, Q(s, p) = p . q(s),
-  is the alternative.
-
-On frames the actor reads the critic's conv encoder with gradients stopped
-(DrQ, SAC-AE) instead of a conv torso of its own.
-
-Options beyond the paper (``agents.config.PSADPGConfig``), each off by default:
-``critic="expected"`` (the critic exact for the interface, Q(s, p) = p . q(s),
-so the target is ``r + gamma**k (1 - terminated) mu'(s') . q'(s')``),
-``twin_critics`` (two heads, the target takes their minimum) and ``ent_coef``
-(an entropy floor: ``alpha * H(mu(s))`` in the actor's objective and the soft
-value in the target, alpha fixed or learned per seed). Each episode's row of
-``metrics.csv`` reports the mean entropy of mu(s) in nats (``policy_entropy``)
-and the fraction of its steps where max mu(s) > 0.99 (``near_greedy_frac``).
+Options beyond the paper (:class:`~agents.config.PSADPGConfig`), each off by default:
+``store="interpolated"``, DA-AC's interpolated critic learning (ICL, ``docs/minatar.md``;
+one critic, actor target and hard target copies kept); ``critic="expected"``,
+Q(s, p) = p . q(s); ``twin_critics``, the target takes the heads' minimum; and
+``ent_coef``, an entropy floor ``alpha * H(mu(s))`` in the actor's objective and the
+soft value in the target, alpha fixed or learned per seed. Each episode's row of
+``metrics.csv`` reports mu(s)'s mean entropy in nats (``policy_entropy``) and the
+fraction of its steps where max mu(s) > 0.99 (``near_greedy_frac``).
 """
 
 from __future__ import annotations
@@ -58,7 +34,6 @@ from torch.func import functional_call
 import saei
 from agents.base import Agent, td_loss
 from agents.config import PSADPGConfig
-from agents.descent import submodule_params
 from agents.networks import Actor, TwinCritic, make_critic, update_target
 from agents.replay import Batch
 from agents.schedules import epsilon_mix
@@ -77,14 +52,6 @@ def entropy(probs: torch.Tensor) -> torch.Tensor:
         [0.6931, 0.0]
     """
     return -(probs * torch.log(probs.clamp(min=1e-12))).sum(-1)
-
-
-class LogAlpha(torch.nn.Module):
-    """The entropy coefficient of each seed in log space, ``(K, 1)``, from alpha = 1."""
-
-    def __init__(self, k: int) -> None:
-        super().__init__()
-        self.value = torch.nn.Parameter(torch.zeros(k, 1))
 
 
 class PSADPG(Agent):
@@ -114,16 +81,13 @@ class PSADPG(Agent):
     cfg: PSADPGConfig
 
     def build(self) -> None:
-        """The networks, their targets and optimisers."""
-        cfg, obs_space = self.cfg, self.obs_space
-        build = TwinCritic if cfg.twin_critics else make_critic
-        self.critic = build(
-            cfg.critic, self.generators(1), obs_space, cfg.hidden, self.n_actions
-        ).to(self.device)
-        activation = "relu" if self.critic.encoder.image else "tanh"
-        self.actor = Actor(
-            self.generators(0), self.critic.encoder.out_dim, cfg.hidden, self.n_actions, activation
-        ).to(self.device)
+        cfg, n = self.cfg, self.n_actions
+        critic = TwinCritic if cfg.twin_critics else make_critic
+        self.critic = critic(cfg.critic, self.generators(1), self.obs_space, cfg.hidden, n)
+        enc = self.critic.encoder
+        self.actor = Actor(self.generators(0), enc.out_dim, cfg.hidden, n, enc.activation)
+        self.critic.to(self.device)
+        self.actor.to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_opt = self.make_optimizer(self.actor, cfg.actor_lr)
@@ -135,20 +99,22 @@ class PSADPG(Agent):
             "critic_target": self.critic_target,
         }
         self.optimizers = {"actor": self.actor_opt, "critic": self.critic_opt}
-        self._eye = np.eye(self.n_actions, dtype=np.float32)
+        self._eye = np.eye(n, dtype=np.float32)
         self.fixed_alpha = cfg.alpha()
-        self.target_entropy = cfg.target_entropy_ratio * float(np.log(self.n_actions))
-        if self.fixed_alpha is None:
-            self.log_alpha = LogAlpha(self.k).to(self.device)
-            self.modules["log_alpha"] = self.log_alpha
-            self.optimizers["alpha"] = torch.optim.Adam(self.log_alpha.parameters(), lr=cfg.lr)
+        self.target_entropy = cfg.target_entropy_ratio * float(np.log(n))
+        if self.fixed_alpha is None:  # each seed's log alpha, (K, 1), from alpha = 1
+            log_alpha = torch.nn.Parameter(torch.zeros(self.k, 1, device=self.device))
+            self.log_alpha = self.modules["log_alpha"] = torch.nn.ParameterDict(
+                {"value": log_alpha}
+            )
+            self.optimizers["alpha"] = torch.optim.Adam([log_alpha], lr=cfg.lr)
         self._stats: dict[str, np.ndarray] = {}
 
     def alpha(self) -> torch.Tensor:
         """Each seed's entropy coefficient, ``(K, 1)`` (a constant, or the learned one)."""
         if self.fixed_alpha is not None:
             return torch.full((self.k, 1), self.fixed_alpha, device=self.device)
-        return self.log_alpha.value.detach().exp()
+        return torch.exp(self.log_alpha["value"].detach())
 
     def probs(self, obs: torch.Tensor) -> torch.Tensor:
         """mu(s) for observations ``(K, B, ...)``, shape ``(K, B, n)``.
@@ -181,12 +147,7 @@ class PSADPG(Agent):
         return (2 * n,) if self.cfg.store == "interpolated" else (n,)
 
     def stored_action(self, task_actions: np.ndarray, probs: np.ndarray | None) -> np.ndarray:
-        """One-hot of each seed's sampled task action, its probs, or both (``store``).
-
-        ``task_actions`` are what the task envs received (``info["task_action"]``);
-        ``probs`` the probability vectors they were sampled from
-        (``info["action_probs"]``). ``interpolated`` stores ``[onehot, probs]``.
-        """
+        """The one-hot of each seed's task action, the probs it was sampled from, or both."""
         if self.cfg.store == "probs":
             return np.asarray(probs, dtype=np.float32)
         onehot: np.ndarray = self._eye[task_actions - self.action_start]
@@ -196,11 +157,10 @@ class PSADPG(Agent):
         return both
 
     def critic_input(self, stored: torch.Tensor) -> torch.Tensor:
-        """The critic's action input for stored actions ``(K, B, width)``.
+        """The critic's action input: the stored ``(K, B, width)`` vector itself, or ICL's.
 
-        ``onehot`` / ``probs``: the stored vector itself. ``interpolated``
-        (ICL): ``w * p + (1 - w) * onehot`` with one ``w ~ U[0, 1]`` per
-        transition, drawn from each seed's own generator.
+        ``interpolated`` (ICL): ``w * p + (1 - w) * onehot``, one ``w ~ U[0, 1]`` per
+        transition from each seed's own generator.
 
         Example:
             >>> from agents.config import PSADPGConfig
@@ -222,14 +182,11 @@ class PSADPG(Agent):
         return torch.lerp(onehot, probs, weight)
 
     def learn_inputs(self, batch: Batch) -> tuple[torch.Tensor, ...]:
-        """The critic's action input, :meth:`critic_input` (ICL's weights come from NumPy)."""
+        """:meth:`critic_input` (ICL's weights come from NumPy, outside a compiled graph)."""
         return (self.critic_input(batch.action),)
 
     def learn(self, batch: Batch, *inputs: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Critic step on the TD target, a deterministic policy-gradient actor step, then alpha.
-
-        ``inputs`` is :meth:`learn_inputs`'s critic action input.
-        """
+        """Critic step on the TD target, a deterministic policy-gradient actor step, then alpha."""
         (critic_action,) = inputs
         twin, bonus = self.cfg.twin_critics, self.fixed_alpha != 0.0
         huber = self.cfg.loss == "huber"
@@ -242,11 +199,11 @@ class PSADPG(Agent):
             q_next = q_next + alpha * entropy(p_next)
         target = batch.reward + batch.discount * (1.0 - batch.terminated) * q_next
         critic, encoder = self.critic, self.critic.encoder
+        prefix = next(name for name, m in critic.named_modules() if m is encoder) + "."
 
         def td(params: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
-            features = functional_call(
-                encoder, submodule_params(params, critic, encoder), batch.obs
-            )
+            enc = {name[len(prefix) :]: p for name, p in params.items() if name.startswith(prefix)}
+            features = functional_call(encoder, enc, batch.obs)
             # tie_weights=False: torch restores an aliased submodule (the encoder, also
             # critic.q.encoder) with the swapped-in tensors otherwise; the alias needs no tying.
             q = functional_call(critic, params, (features, critic_action), tie_weights=False)
@@ -297,11 +254,6 @@ class PSADPG(Agent):
         """Seed 0's mu(s): the surrogate env of :meth:`wrap_env` does the sampling (or argmax)."""
 
         def surrogate_action(obs: Any) -> np.ndarray:
-            p = self.probs(self.obs_tensor(np.asarray(obs)[None]))[0, 0]
-            out: np.ndarray = p.cpu().numpy().astype(np.float64)
-            return out
+            return self.probs(self.obs_tensor(np.asarray(obs)[None]))[0, 0].double().cpu().numpy()
 
         return surrogate_action
-
-
-__all__ = ["PSADPG"]

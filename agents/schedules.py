@@ -7,17 +7,10 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class LinearSchedule:
-    """Linear interpolation from ``start`` to ``end`` over ``duration`` steps, then ``end``.
-
-    The paper's epsilon: 1.0 -> 0.02 over the first 100000 steps.
-
-    Args:
-        start: value at step 0.
-        end: value from step ``duration`` on.
-        duration: steps of the ramp; 0 means ``end`` from the start.
+    """Linear from ``start`` to ``end`` over ``duration`` steps (0: at once), then ``end``.
 
     Example:
-        >>> eps = LinearSchedule(1.0, 0.02, 100_000)
+        >>> eps = LinearSchedule(1.0, 0.02, 100_000)  # the paper's epsilon
         >>> eps(0), eps(50_000), eps(100_000), eps(10**7)
         (1.0, 0.51, 0.02, 0.02)
     """
@@ -33,23 +26,14 @@ class LinearSchedule:
 
 
 def epsilon_mix(probs, eps: float):  # type: ignore[no-untyped-def]
-    """Epsilon-greedy on the simplex: ``(1 - eps) * p + eps / n``.
+    """Epsilon-greedy on the simplex, ``(1 - eps) * p + eps / n`` (NumPy or torch, last axis).
 
-    Sampling from the mixture is sampling from ``p`` with probability 1 - eps
-    and uniformly otherwise, so the env's hidden sampling step does the
-    exploration.
-
-    Args:
-        probs: a probability vector (NumPy array or torch tensor), last axis = actions.
-        eps: exploration rate in [0, 1].
+    Sampling from the mixture is sampling from ``p`` with probability 1 - eps and
+    uniformly otherwise, so the env's hidden sampling step does the exploration.
 
     Example:
         >>> import numpy as np
         >>> epsilon_mix(np.array([1.0, 0.0, 0.0, 0.0]), 0.2).tolist()
         [0.8500000000000001, 0.05, 0.05, 0.05]
     """
-    n = probs.shape[-1]
-    return probs * (1.0 - eps) + eps / n
-
-
-__all__ = ["LinearSchedule", "epsilon_mix"]
+    return probs * (1.0 - eps) + eps / probs.shape[-1]
