@@ -1,25 +1,18 @@
 """One SB3 seed of the MinAtar benchmark, trained to ``--total-steps`` through SB3's checkpoints.
 
-``DQN`` trains on the raw env with our DQN's MinAtar settings (:func:`settings`:
-MinAtar's torso, centered RMSProp, replay, batch, target copies, no gradient
-clipping, MinAtar's epsilon by frames); TD3, SAC, ... through
-``saei.SurrogateProbabilityEnv`` with ``OneHotReplayBuffer`` and the same
-torso, optimiser, replay, batch, learning start and gamma, SB3's defaults
-otherwise. ``--policy MODULE:CLASS`` and ``--kwargs JSON`` make variants
-(its ``policy_kwargs`` are added to the torso's);
-``--simplex-floor`` explores TD3 / DDPG with
-:class:`saei.integrations.sb3_simplex.SimplexFloorNoise` on MinAtar's epsilon
-schedule (1 to 0.1 over the first 100000 frames, as our learners' epsilon).
+``DQN`` trains on the raw env with our DQN's MinAtar settings (:func:`settings`: MinAtar's
+torso, centered RMSProp, replay, batch, target copies, no gradient clipping, MinAtar's
+epsilon by frames); TD3, SAC, ... through ``saei.SurrogateProbabilityEnv`` with
+``OneHotReplayBuffer`` and the same torso, optimiser, replay, batch, learning start and
+gamma, SB3's defaults otherwise. ``--policy MODULE:CLASS`` and ``--kwargs JSON`` make
+variants; ``--simplex-floor`` explores TD3 / DDPG with ``SimplexFloorNoise`` on MinAtar's
+epsilon schedule. ``CheckpointCallback(save_replay_buffer=True)`` keeps the newest model and
+replay; the next invocation loads them and learns on (a run stopped early loses the steps
+after its last checkpoint). ``metrics.csv`` gets a row per episode, ``summary.json`` the
+steps, ``eval_greedy.json`` / ``eval_sample.json`` the returns on the raw env as
+``saei-eval`` writes them (DQN samples epsilon-greedy at MinAtar's final 0.1).
 
-``CheckpointCallback(save_replay_buffer=True)`` keeps the newest model and
-replay (every ``--checkpoint-every`` steps and at the end); the next
-invocation loads them (``load``, ``load_replay_buffer``) and learns on, a run
-stopped early losing the steps after its last checkpoint. ``metrics.csv`` gets
-a row per episode, ``summary.json`` the steps, ``eval_greedy.json`` and
-``eval_sample.json`` the returns on the raw env as ``saei-eval`` writes them
-(DQN samples epsilon-greedy at MinAtar's final 0.1), from seed + 10000.
-
-    python benchmarks/minatar_sb3.py TD3 --env MinAtar/Breakout-v1 --seed 0 \
+    python benchmarks/minatar_sb3.py TD3 --env MinAtar/Breakout-v1 --seed 0 \\
         --out runs/minatar/sb3-td3/sb3-td3-MinAtar-Breakout-v1-seed0 --total-steps 100000
 """
 
@@ -54,6 +47,9 @@ from saei.integrations.sb3_simplex import SimplexFloorNoise
 from saei.sampling import Sampling
 
 PREFIX = "rl_model"  # CheckpointCallback's file names: PREFIX_STEP_steps.zip, ...
+#: metrics.csv's columns; a surrogate learner's runs add two diagnostics of how it sampled.
+COLUMNS = "step,episode,return,length"
+DIAGNOSTICS = ",sampling_entropy,sampling_near_greedy_frac"
 
 
 class MinAtarTorso(BaseFeaturesExtractor):
@@ -74,11 +70,21 @@ def with_variant(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
     >>> with_variant({"gamma": 0.99, "policy_kwargs": {"net_arch": [128]}},
     ...              {"gamma": 0.9, "policy_kwargs": {"ent_coef": 0.1}})
     {'gamma': 0.9, 'policy_kwargs': {'net_arch': [128], 'ent_coef': 0.1}}
-    >>> with_variant({"policy_kwargs": {"net_arch": [128]}}, {"policy_kwargs": None})
-    {'policy_kwargs': {'net_arch': [128]}}
     """
     policy_kwargs = (base.get("policy_kwargs") or {}) | (extra.get("policy_kwargs") or {})
     return base | extra | {"policy_kwargs": policy_kwargs}
+
+
+def epsilon_at(progress_remaining: float, frames: int) -> float:
+    """MinAtar's epsilon at the frame SB3's ``progress_remaining`` stands for in ``learn()`` to
+    ``frames`` (SB3's DQN sets its epsilon from this schedule at every step).
+
+    >>> epsilon_at(1.0, 500_000), epsilon_at(0.5, 100_000), epsilon_at(0.0, 500_000)
+    (1.0, 0.55, 0.1)
+    """
+    o = minatar_overrides()
+    step = round((1.0 - progress_remaining) * frames)
+    return LinearSchedule(o["eps_start"], o["eps_end"], o["eps_steps"])(step)
 
 
 def settings(algo: str, seed: int) -> dict[str, Any]:
@@ -91,22 +97,9 @@ def settings(algo: str, seed: int) -> dict[str, Any]:
     out |= {"batch_size": o["batch_size"], "learning_starts": o["learning_starts"], "seed": seed}
     out |= {"train_freq": 1, "gradient_steps": 1, "device": "cpu"}
     out["policy_kwargs"] = policy_kwargs | {"normalize_images": False}
-    if algo == "DQN":  # its epsilon: epsilon_at
+    if algo == "DQN":  # its epsilon: set in train()
         return out | {"target_update_interval": o["target_update"], "max_grad_norm": 1e10}
     return out | {"replay_buffer_class": OneHotReplayBuffer}
-
-
-def epsilon_at(progress_remaining: float, frames: int) -> float:
-    """MinAtar's epsilon at the frame SB3's ``progress_remaining`` stands for in ``learn()``
-    to ``frames`` (SB3's DQN sets its epsilon from this schedule at every step).
-
-    Example:
-        >>> epsilon_at(1.0, 500_000), epsilon_at(0.5, 100_000), epsilon_at(0.0, 500_000)
-        (1.0, 0.55, 0.1)
-    """
-    o = minatar_overrides()
-    step = round((1.0 - progress_remaining) * frames)
-    return LinearSchedule(o["eps_start"], o["eps_end"], o["eps_steps"])(step)
 
 
 def _files(run: Path, step: int) -> tuple[Path, Path]:
@@ -116,8 +109,9 @@ def _files(run: Path, step: int) -> tuple[Path, Path]:
 def saved_steps(run: Path) -> list[int]:
     """The steps at which ``run`` holds a model and a replay buffer, newest first."""
     names = [re.fullmatch(rf"{PREFIX}_(\d+)_steps\.zip", p.name) for p in run.glob("*.zip")]
-    steps = [int(m[1]) for m in names if m and _files(run, int(m[1]))[1].is_file()]
-    return sorted(steps, reverse=True)
+    return sorted(
+        (int(m[1]) for m in names if m and _files(run, int(m[1]))[1].is_file()), reverse=True
+    )
 
 
 def prune(run: Path) -> None:
@@ -136,10 +130,8 @@ class PrunedCheckpoints(CheckpointCallback):
 
 
 def resume(cls: Any, run: Path, env: gym.Env[Any, Any]) -> Any:
-    """The newest checkpoint in ``run`` with its replay buffer; ``None`` without one.
-
-    A pair that does not load (its save cut short by a kill) is removed and the one before it tried.
-    """
+    """The newest checkpoint in ``run`` with its replay buffer; ``None`` without one. A pair
+    that does not load (its save cut short by a kill) is removed and the one before tried."""
     for step in saved_steps(run):
         model_file, replay_file = _files(run, step)
         try:
@@ -153,20 +145,13 @@ def resume(cls: Any, run: Path, env: gym.Env[Any, Any]) -> Any:
     return None
 
 
-#: metrics.csv's columns; a surrogate learner's runs add two diagnostics of how it sampled.
-COLUMNS = "step,episode,return,length"
-DIAGNOSTICS = ",sampling_entropy,sampling_near_greedy_frac"
-
-
 class EpisodeLog(BaseCallback):
     """Appends a ``metrics.csv`` row at each episode's end, from the info SB3's ``Monitor`` adds.
 
-    Where the file's header has :data:`DIAGNOSTICS`, the row also gets the
-    episode's mean entropy (nats) of the probability vectors the surrogate env
-    sampled from (``info["action_probs"]``: the policy as it acted, its
-    exploration noise included) and the fraction of its steps whose largest
-    probability exceeds :data:`agents.psadpg.NEAR_GREEDY`. Not PSADPG's
-    ``policy_entropy``, which is mu(s)'s before its epsilon mixture.
+    Where the file's header has :data:`DIAGNOSTICS`, the row also gets the episode's mean
+    entropy (nats) of the probability vectors the surrogate env sampled from (its
+    exploration noise included: not PSADPG's ``policy_entropy`` of mu(s)) and the fraction
+    of its steps whose largest probability exceeds :data:`agents.psadpg.NEAR_GREEDY`.
     """
 
     def __init__(self, path: Path, episodes: int) -> None:
@@ -196,15 +181,13 @@ class EpisodeLog(BaseCallback):
 
 def keep_rows_to(path: Path, step: int, header: str = COLUMNS) -> int:
     """Drop the rows of ``metrics.csv`` after ``step`` (trained again); how many are left.
-
     A new file gets ``header``; an existing one keeps its own.
 
-    Example:
-        >>> import tempfile
-        >>> path = Path(tempfile.mkdtemp()) / "metrics.csv"
-        >>> _ = path.write_text("step,episode,return,length\\n90,1,2.0,90\\n150,2,0.0,60\\n16")
-        >>> keep_rows_to(path, 100), path.read_text()
-        (1, 'step,episode,return,length\\n90,1,2.0,90\\n')
+    >>> import tempfile
+    >>> path = Path(tempfile.mkdtemp()) / "metrics.csv"
+    >>> _ = path.write_text("step,episode,return,length\\n90,1,2.0,90\\n150,2,0.0,60\\n16")
+    >>> keep_rows_to(path, 100), path.read_text()
+    (1, 'step,episode,return,length\\n90,1,2.0,90\\n')
     """
     if not path.is_file():
         path.write_text(header + "\n")
@@ -270,18 +253,17 @@ def policy(model: Any, algo: str, mode: Sampling, seed: int) -> EpisodePolicy:
 
 
 def evaluate(model: Any, args: argparse.Namespace) -> None:
-    """``eval_greedy.json`` and ``eval_sample.json`` of the trained model, in ``args.out``."""
-    task = make_task_env(args.env)
-    seed = args.seed + 10_000
+    """``eval_greedy.json`` and ``eval_sample.json`` of the trained model, from seed + 10000."""
+    task, seed = make_task_env(args.env), args.seed + 10_000
     modes: tuple[Sampling, ...] = ("greedy", "sample")
     for mode in modes:
         act = policy(model, args.algo, mode, seed)
         played = run_episodes(task, act, args.eval_episodes, seed=seed, max_steps=args.max_steps)
         result = {"algo": args.algo, "env_id": args.env, "mode": mode, "seed": seed}
         result |= {"episodes": args.eval_episodes, "trained_steps": model.num_timesteps}
-        returns = played.returns
-        result |= {"mean_return": float(np.mean(returns)), "std_return": float(np.std(returns))}
-        result |= {"max_steps": args.max_steps, "cut_episodes": played.cut, "returns": returns}
+        result |= {"mean_return": float(np.mean(played.returns))}
+        result |= {"std_return": float(np.std(played.returns)), "max_steps": args.max_steps}
+        result |= {"cut_episodes": played.cut, "returns": played.returns}
         (args.out / f"eval_{mode}.json").write_text(json.dumps(result, indent=2) + "\n")
 
 
@@ -294,12 +276,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--total-steps", type=int, required=True)
     parser.add_argument("--checkpoint-every", type=int, default=10_000)
     parser.add_argument("--policy", default="MlpPolicy", help="SB3's name, or MODULE:CLASS")
-    parser.add_argument(
-        "--kwargs", type=json.loads, default={}, help="constructor arguments (JSON)"
-    )
-    parser.add_argument(
-        "--simplex-floor", action="store_true", help="TD3/DDPG: SimplexFloorNoise, 1 -> 0.1"
-    )
+    parser.add_argument("--kwargs", type=json.loads, default={}, help="constructor arguments")
+    parser.add_argument("--simplex-floor", action="store_true", help="TD3/DDPG: the floor noise")
     parser.add_argument("--eval-episodes", type=int, default=10)
     parser.add_argument("--max-steps", type=int, default=5_000, help="evaluation episodes' cap")
     args = parser.parse_args(argv)

@@ -1,25 +1,17 @@
-"""Env steps/s while training: ours (DQN, PSADPG; 1 and K seeds batched) vs Stable-Baselines3 DQN.
+"""Env steps/s while training: ours (DQN, PSADPG; 1 and K seeds batched) vs SB3's DQN.
 
-Acrobot-v1, identical settings for every learner: a 64-unit tanh MLP, batch
-32, one update per env step, learning starts at 1000, replay 50000, a hard
-target update every 1000 steps, Adam lr 5e-4, Huber loss and gradient-norm
-clipping at 10 for the DQNs (SB3's defaults), epsilon annealed 1.0 -> 0.02
-over the first 100000 steps, CPU, one torch thread. Every learner is measured
-in this one process, interleaved (``--repeats`` rounds of all of them),
-summarised by the median per learner, so background load hits all alike.
-For K seeds the rate is the aggregate: K x steps / wall time.
+Acrobot-v1, the same settings for every learner: a 64-unit tanh MLP, batch 32, one update
+per env step from step 1000, replay 50000, a hard target update every 1000 steps, Adam lr
+5e-4, Huber loss and gradient-norm clipping at 10 for the DQNs (SB3's defaults), epsilon
+1.0 -> 0.02 over 100000 steps, CPU, one torch thread. All learners are measured in this one
+process, ``--repeats`` interleaved rounds, the median per learner; for K seeds the rate is
+K x steps / wall time. Each of ours runs once per ``--compile`` mode; its rate includes the
+compile (the first update's wall time, also reported with the rate after it). ``--atari``
+measures Amidar instead: the env alone with random actions, each learner acting only and
+training. ``--minatar``: MinAtar Breakout with its preset, K seeds batched, learning from
+step 500 (``--max-seeds`` applies to Acrobot only).
 
     python benchmarks/throughput.py --steps 10000 --repeats 3 --seeds 5 --max-seeds 20
-
-Each of our learners runs once per ``--compile`` mode (default ``none update``:
-eager and the one-graph update side by side). A run's rate includes its
-compile time, which is reported apart too (the first update's wall time), with
-the rate after it: what a run long enough to amortise the compile gets.
-``--atari`` instead measures Amidar: the preprocessed env alone with random
-actions, each learner before learning starts (acting only) and with updates.
-``--minatar`` measures MinAtar Breakout training (its preset: 3x3x16 conv, 128
-units, centered RMSProp, batch 32), K seeds batched, learning from step 500
-(``--max-seeds`` applies to Acrobot only).
 """
 
 from __future__ import annotations
@@ -28,19 +20,22 @@ import argparse
 import dataclasses
 import os
 import statistics
+import sys
 import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # `benchmarks` as a script
 
 from agents.config import atari_overrides, make_config, minatar_overrides
 from agents.envs import make_task_env
 from agents.loop import COMPILE_MODES, Trainer
 from agents.replay import Batch
+from benchmarks.runner import markdown
 
 
 @dataclasses.dataclass
@@ -52,28 +47,19 @@ class Rate:
     steps: int = 0
 
     def after_first(self) -> float:
-        """Env steps/s without the first update's time."""
-        wall = self.steps / self.total
-        return self.steps / (wall - self.first_update_s)
+        return self.steps / (self.steps / self.total - self.first_update_s)
 
 
-def ours(
-    algo: str, steps: int, seeds: list[int], compile: str = "none", **overrides: object
-) -> Rate:
+def ours(algo: str, steps: int, seeds: list[int], compile: str = "none", **kw: object) -> Rate:
     """Aggregate env steps/s of one batched run of ``seeds`` (compile time included)."""
-    settings = {
-        "env_id": "Acrobot-v1",
-        "total_steps": steps,
-        "checkpoint_every": 0,
-        "grad_clip": 10.0 if algo == "dqn" else 0.0,
-        "loss": "huber" if algo == "dqn" else "mse",
-        **overrides,
-    }
-    cfg = make_config(algo, **settings)
+    dqn = algo == "dqn"
+    settings = {"env_id": "Acrobot-v1", "total_steps": steps, "checkpoint_every": 0}
+    settings |= {"grad_clip": 10.0 if dqn else 0.0, "loss": "huber" if dqn else "mse", **kw}
     if compile != "none":  # a fresh compile per run: Dynamo's recompile limit is per code object
         torch._dynamo.reset()
     with tempfile.TemporaryDirectory() as d:
         dirs = [Path(d) / f"s{s}" for s in seeds]
+        cfg = make_config(algo, **settings)
         trainer = Trainer(algo, cfg, dirs, seeds=seeds, progress=False, compile=compile)
         update, first = trainer.update, list[float]()
 
@@ -96,40 +82,22 @@ def ours(
 Measure = Callable[[int], Rate]
 
 
-def batched(
-    algo: str, steps: int, seeds: list[int], compile: str = "none", **overrides: object
-) -> Measure:
-    """A measurement of one batched run of ``seeds``, the same in every round."""
-    return lambda _round: ours(algo, steps, seeds, compile, **overrides)
+def timed(steps: int, run: Callable[[], object]) -> Rate:
+    t = time.perf_counter()
+    run()
+    return Rate(steps / (time.perf_counter() - t), steps=steps)
 
 
 def sb3_dqn(steps: int, seed: int) -> Rate:
     from stable_baselines3 import DQN
 
-    model = DQN(
-        "MlpPolicy",
-        gym.make("Acrobot-v1"),
-        policy_kwargs={"net_arch": [64], "activation_fn": torch.nn.Tanh},
-        learning_rate=5e-4,
-        buffer_size=50_000,
-        learning_starts=1000,
-        batch_size=32,
-        tau=1.0,
-        gamma=1.0,
-        train_freq=1,
-        gradient_steps=1,
-        target_update_interval=1000,
-        exploration_fraction=min(1.0, 100_000 / steps),
-        exploration_initial_eps=1.0,
-        exploration_final_eps=0.02,
-        max_grad_norm=10.0,
-        seed=seed,
-        device="cpu",
-        verbose=0,
-    )
-    t = time.perf_counter()
-    model.learn(total_timesteps=steps)
-    return Rate(steps / (time.perf_counter() - t), steps=steps)
+    net = {"net_arch": [64], "activation_fn": torch.nn.Tanh}
+    settings = dict(learning_rate=5e-4, buffer_size=50_000, learning_starts=1000, batch_size=32)
+    settings |= dict(tau=1.0, gamma=1.0, train_freq=1, gradient_steps=1, max_grad_norm=10.0)
+    settings |= dict(target_update_interval=1000, exploration_fraction=min(1.0, 100_000 / steps))
+    settings |= dict(exploration_initial_eps=1.0, exploration_final_eps=0.02)
+    model = DQN("MlpPolicy", "Acrobot-v1", policy_kwargs=net, seed=seed, device="cpu", **settings)
+    return timed(steps, lambda: model.learn(total_timesteps=steps))
 
 
 def interleaved(learners: dict[str, Measure], repeats: int) -> dict[str, list[Rate]]:
@@ -138,106 +106,86 @@ def interleaved(learners: dict[str, Measure], repeats: int) -> dict[str, list[Ra
     for r in range(repeats):
         for name, run in learners.items():
             rates[name].append(run(r))
-        done = ", ".join(f"{n} {v[-1].total:.0f}" for n, v in rates.items())
-        print(f"round {r}: {done}", flush=True)
+        print(f"round {r}: " + ", ".join(f"{n} {v[-1].total:.0f}" for n, v in rates.items()))
     return rates
+
+
+def median(rates: list[Rate], of: Callable[[Rate], float] = lambda r: r.total) -> float:
+    return statistics.median(map(of, rates))
 
 
 def report(title: str, rates: dict[str, list[Rate]], base: str) -> None:
     """A markdown table: median rates, each run's, the ratio to ``base``, the compile time."""
-    med = {k: statistics.median(r.total for r in v) for k, v in rates.items()}
-    after = {k: statistics.median(r.after_first() for r in v) for k, v in rates.items()}
+    med = {k: median(v) for k, v in rates.items()}
+    after = {k: median(v, Rate.after_first) for k, v in rates.items()}
     print(f"\n{title}; load average {os.getloadavg()[0]:.2f}")
-    print(
-        f"| learner | env steps/s (median) | runs | ratio to {base} "
-        "| first update (compile), s | steps/s after it | its ratio |"
-    )
-    print("|---|---|---|---|---|---|---|")
-    for k, v in med.items():
-        runs = ", ".join(f"{x.total:.0f}" for x in rates[k])
-        first = statistics.median(r.first_update_s for r in rates[k])
-        print(
-            f"| {k} | {v:.0f} | {runs} | {v / med[base]:.2f}x | {first:.1f} "
-            f"| {after[k]:.0f} | {after[k] / after[base]:.2f}x |"
-        )
+    header = f"learner | env steps/s (median) | runs | ratio to {base} | first update (compile), "
+    rows = [
+        [k, f"{v:.0f}", ", ".join(f"{x.total:.0f}" for x in rates[k]), f"{v / med[base]:.2f}x"]
+        + [f"{median(rates[k], lambda r: r.first_update_s):.1f}", f"{after[k]:.0f}"]
+        + [f"{after[k] / after[base]:.2f}x"]
+        for k, v in med.items()
+    ]
+    print("\n".join(markdown(header + "s | steps/s after it | its ratio", rows)))
 
 
-def modes(
-    algo: str, name: str, args: argparse.Namespace, seeds: list[int], **kw: object
-) -> dict[str, Measure]:
-    """One measurement of ``seeds`` batched per ``--compile`` mode (1 seed: the round's seed)."""
-    out: dict[str, Measure] = {}
-    for mode in args.compile:
-        label = f"ours {name}, {len(seeds)} seed{'s' if len(seeds) > 1 else ''}, --compile {mode}"
-        if len(seeds) == 1:
-            out[label] = lambda r, m=mode: ours(algo, args.steps, [r], m, **kw)  # type: ignore[misc]
-        else:
-            out[label] = batched(algo, args.steps, seeds, mode, **kw)
-    return out
+def measure(
+    algo: str, steps: int, seeds: list[int] | None, mode: str = "none", **kw: object
+) -> Measure:
+    """Our ``algo`` on ``seeds`` batched (``None``: the round's seed alone)."""
+    return lambda r: ours(algo, steps, [r] if seeds is None else seeds, mode, **kw)
+
+
+def modes(algo: str, args: argparse.Namespace, k: int, **kw: object) -> dict[str, Measure]:
+    """One measurement of ``k`` seeds per ``--compile`` mode (1 seed: the round's seed)."""
+    seeds = list(range(k)) if k > 1 else None
+    name = f"ours {algo.upper()}, {k} seed{'s' * (k > 1)}, --compile "
+    return {name + m: measure(algo, args.steps, seeds, m, **kw) for m in args.compile}
 
 
 def acrobot(args: argparse.Namespace) -> None:
-    k = list(range(args.seeds))
     learners: dict[str, Measure] = {"SB3 DQN": lambda r: sb3_dqn(args.steps, r)}
-    for seeds in ([0], k):
-        for algo, name in (("dqn", "DQN"), ("psadpg", "PSADPG")):
-            learners.update(modes(algo, name, args, seeds))
+    for k in (1, args.seeds):
+        for algo in ("dqn", "psadpg"):
+            learners |= modes(algo, args, k)
     rates = interleaved(learners, args.repeats)
     report(f"Acrobot-v1, {args.steps} steps per seed, {args.repeats} rounds", rates, "SB3 DQN")
-    if args.max_seeds > len(k):
-        big = list(range(args.max_seeds))
+    if args.max_seeds > args.seeds:
         for algo in ("dqn", "psadpg"):
-            rate = ours(algo, args.steps, big, args.compile[-1]).total
-            print(f"largest batch tried: {algo}, {len(big)} seeds: {rate:.0f} env steps/s")
+            rate = ours(algo, args.steps, list(range(args.max_seeds)), args.compile[-1]).total
+            print(f"largest batch tried: {algo}, {args.max_seeds} seeds: {rate:.0f} env steps/s")
 
 
 def amidar(args: argparse.Namespace) -> None:
-    def env_alone(steps: int) -> Rate:
-        env = make_task_env("ALE/Amidar-v5")
-        rng = np.random.default_rng(0)
+    def env_alone(steps: int) -> None:
+        env, rng = make_task_env("ALE/Amidar-v5"), np.random.default_rng(0)
         env.reset(seed=0)
-        t = time.perf_counter()
         for _ in range(steps):
             _, _, term, trunc, _ = env.step(int(rng.integers(10)))
             if term or trunc:
                 env.reset()
-        return Rate(steps / (time.perf_counter() - t), steps=steps)
 
     atari = {**atari_overrides(), "env_id": "ALE/Amidar-v5", "loss": "mse", "grad_clip": 0.0}
-    acting = {**atari, "learning_starts": 10**9, "buffer_size": 10_000}
-    learning = {**atari, "learning_starts": 500, "buffer_size": 10_000}
-    n = args.steps
-    learners: dict[str, Measure] = {
-        "Amidar env alone (random actions)": lambda _: env_alone(n),
-        "ours DQN, acting only": lambda _: ours("dqn", n, [0], **acting),
-        "ours PSADPG, acting only": lambda _: ours("psadpg", n, [0], **acting),
-        "ours DQN, training": lambda _: ours("dqn", n, [0], **learning),
-        "ours PSADPG, training": lambda _: ours("psadpg", n, [0], **learning),
-    }
+    n, alone = args.steps, "Amidar env alone (random actions)"
+    learners: dict[str, Measure] = {alone: lambda _: timed(n, lambda: env_alone(n))}
+    for stage, starts in (("acting only", 10**9), ("training", 500)):
+        for algo in ("dqn", "psadpg"):
+            kw = {**atari, "learning_starts": starts, "buffer_size": 10_000}
+            learners[f"ours {algo.upper()}, {stage}"] = measure(algo, n, [0], **kw)
     rates = interleaved(learners, args.repeats)
-    report(f"ALE/Amidar-v5, {n} agent steps per run", rates, "Amidar env alone (random actions)")
-    med = {k: statistics.median(r.total for r in v) for k, v in rates.items()}
-    ratio = med["ours PSADPG, training"] / med["ours DQN, training"]
+    report(f"ALE/Amidar-v5, {n} agent steps per run", rates, alone)
+    ratio = median(rates["ours PSADPG, training"]) / median(rates["ours DQN, training"])
     print(f"PSADPG / DQN while training: {ratio:.2f}x")
 
 
 def minatar(args: argparse.Namespace) -> None:
-    k = list(range(args.seeds))
-    preset = {
-        **minatar_overrides(),
-        "env_id": "MinAtar/Breakout-v1",
-        "learning_starts": 500,
-        "grad_clip": 0.0,  # MinAtar does not clip (ours() clips DQN at 10 for Acrobot)
-        "checkpoint_every": 0,
-    }
-    learners: dict[str, Measure] = {}
-    for algo, name in (("dqn", "DQN"), ("psadpg", "PSADPG")):
-        learners.update(modes(algo, name, args, k, **preset))
-    rates = interleaved(learners, args.repeats)
-    for name in ("DQN", "PSADPG"):
-        base = next(n for n in rates if f" {name}, " in n)
-        mine = {n: v for n, v in rates.items() if f" {name}, " in n}
-        report(f"MinAtar/Breakout-v1, {name}, {args.steps} steps per seed", mine, base)
+    preset = {**minatar_overrides(), "env_id": "MinAtar/Breakout-v1", "learning_starts": 500}
+    preset |= {"grad_clip": 0.0, "checkpoint_every": 0}  # MinAtar does not clip
+    learners = [modes(algo, args, args.seeds, **preset) for algo in ("dqn", "psadpg")]
+    rates = interleaved(learners[0] | learners[1], args.repeats)
+    for algo, mine in zip(("DQN", "PSADPG"), learners, strict=True):
+        title = f"MinAtar/Breakout-v1, {algo}, {args.steps} steps per seed"
+        report(title, {n: rates[n] for n in mine}, next(iter(mine)))
 
 
 def main() -> None:
@@ -249,13 +197,8 @@ def main() -> None:
     which = parser.add_mutually_exclusive_group()
     which.add_argument("--atari", action="store_true", help="measure Amidar instead")
     which.add_argument("--minatar", action="store_true", help="measure MinAtar Breakout instead")
-    parser.add_argument(
-        "--compile",
-        nargs="+",
-        choices=COMPILE_MODES,
-        default=["none", "update"],
-        help="our learners' saei-train --compile modes, each run side by side",
-    )
+    modes = dict(nargs="+", choices=COMPILE_MODES, default=["none", "update"])
+    parser.add_argument("--compile", **modes, help="saei-train --compile modes, side by side")
     args = parser.parse_args()
     torch.set_num_threads(1)
     amidar(args) if args.atari else minatar(args) if args.minatar else acrobot(args)
