@@ -1,19 +1,11 @@
 """One seed's ``metrics.csv`` (one row per episode): the writer and the one reader.
 
-:class:`MetricsLog` writes the rows of a run, optionally to TensorBoard too.
-It holds no file open between rows (each row is appended and the file
-closed), so any number of seeds in one process stays within ``ulimit -n``.
-:meth:`MetricsLog.sync` fsyncs and returns the file's byte length, which the
-checkpoint records, so that a resumed run truncates the rows written after
-its checkpoint and recomputes them (never duplicated, none lost).
-
-:func:`read_curve` reads a run back for ``saei-plot`` and the benchmarks, and
-:func:`running_mean` is the mean of the last 100 episodes they draw.
-
-TensorBoard (``pip install -e ".[tensorboard]"``, ``--tensorboard DIR``) uses
-CleanRL's names, written at each episode end: ``charts/episodic_return``,
-``charts/episodic_length``, ``charts/epsilon``, and ``losses/td_loss`` /
-``losses/actor_loss`` (their mean since the seed's previous episode end).
+:class:`MetricsLog` appends each row and closes the file (any number of seeds stays within
+``ulimit -n``); :meth:`MetricsLog.sync` returns the byte length the checkpoint records, so that
+a resumed run truncates the rows written after its checkpoint. :func:`read_curve` reads a run
+back for ``saei-plot`` and the benchmarks. TensorBoard (``--tensorboard DIR``) gets CleanRL's
+names at each episode end: ``charts/episodic_return``, ``charts/episodic_length``,
+``charts/epsilon``, ``losses/td_loss`` and ``losses/actor_loss`` (means since the last episode).
 """
 
 from __future__ import annotations
@@ -30,16 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from agents.rundir import os_error_reason
 
-METRICS_FIELDS = (
-    "step",
-    "episode",
-    "return",
-    "length",
-    "mean_return_100",
-    "epsilon",
-    "loss",
-    "actor_loss",
-)
+METRICS_FIELDS = tuple("step episode return length mean_return_100 epsilon loss actor_loss".split())
 #: CleanRL's TensorBoard tag of each per-update loss.
 TENSORBOARD_TAGS = {"loss": "losses/td_loss", "actor_loss": "losses/actor_loss"}
 
@@ -52,11 +35,10 @@ class MetricsLog:
     """``metrics.csv`` of one run directory, plus TensorBoard scalars if asked for.
 
     Args:
-        resume_bytes: ``None`` starts the file (header row); otherwise the file
-            is truncated to this length and appended to.
+        resume_bytes: ``None`` starts the file (header row), else it is truncated to this length.
         tensorboard_dir: where to write TensorBoard events (``None``: nowhere).
-        extra_fields: columns after :data:`METRICS_FIELDS`, the agent's
-            per-episode diagnostics (PSADPG: ``policy_entropy``, ``near_greedy_frac``).
+        extra_fields: the agent's per-episode diagnostics, after :data:`METRICS_FIELDS` (a
+            resumed file keeps its own).
 
     Example:
         >>> import tempfile
@@ -105,10 +87,7 @@ class MetricsLog:
         actor_loss: float | None,
         extras: Sequence[float | None] = (),
     ) -> None:
-        """Append the row of an episode that ended at ``step`` (a reader sees it at once).
-
-        ``extras`` are the values of :attr:`extra_fields`, in order.
-        """
+        """Append the row of an episode that ended at ``step``; ``extras`` of ``extra_fields``."""
         self._append(
             (step, episode, repr(ret), length, repr(mean100), repr(epsilon))
             + (_fmt(loss), _fmt(actor_loss))
@@ -149,14 +128,10 @@ class MetricsError(ValueError):
 
 
 class Curve(NamedTuple):
-    """One run's ``metrics.csv``: a float array per column, one entry per finished episode.
+    """One run's ``metrics.csv``: a float array per column (an empty cell is NaN), a row each.
 
-    Attributes:
-        steps: the env step at which each episode ended (never decreasing).
-        returns: each episode's return.
-        columns: every column of the file by name, ``step`` and ``return``
-            included; an empty cell (no loss yet, say) is NaN.
-        partial: a last row cut short (the run was killed while writing it) was skipped.
+    ``steps`` (never decreasing) and ``returns`` are also in ``columns``; ``partial``: a last
+    row cut short (the run was killed while writing it) was skipped.
     """
 
     steps: NDArray[np.float64]
@@ -166,6 +141,8 @@ class Curve(NamedTuple):
 
 
 def _no_metrics(run_dir: Path) -> str:
+    if run_dir.is_file():
+        return f"no metrics.csv in {run_dir}: it is a file, not a run directory"
     if not run_dir.exists():
         return f"no metrics.csv in {run_dir}: no such run directory"
     runs = sorted(str(p.parent) for p in run_dir.glob("*/metrics.csv"))
@@ -175,16 +152,13 @@ def _no_metrics(run_dir: Path) -> str:
 
 
 def read_curve(run_dir: str | Path) -> Curve:
-    """Read the ``metrics.csv`` of the run directory ``run_dir``.
+    """Read the ``metrics.csv`` of the run directory ``run_dir`` (needs ``step`` and ``return``).
 
-    A last row cut short (no final newline) is skipped, and an empty file is a
-    run with no episode yet. ``step`` and ``return`` columns are required; every
-    other column is read too, by name.
+    A last row cut short (no final newline) is skipped; an empty file has no episode yet.
 
     Raises:
-        MetricsError: (a ValueError) no such directory or file (for a batch's
-            parent directory the message names the runs inside), or a damaged
-            file: the message names the file and line.
+        MetricsError: no such directory or file (for a batch's parent directory the message
+            names the runs inside), or a damaged file (the message names the file and line).
 
     Example:
         >>> import tempfile
@@ -198,12 +172,8 @@ def read_curve(run_dir: str | Path) -> Curve:
     path = run_dir / "metrics.csv"
     try:
         text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):
         raise MetricsError(_no_metrics(run_dir)) from None
-    except NotADirectoryError:
-        raise MetricsError(
-            f"no metrics.csv in {run_dir}: it is a file, not a run directory"
-        ) from None
     except OSError as exc:
         raise MetricsError(f"cannot read {path}: {os_error_reason(exc)}") from None
     except UnicodeDecodeError as exc:
@@ -229,22 +199,17 @@ def read_curve(run_dir: str | Path) -> Curve:
                 raise MetricsError(f"{path} line {line}: {name} {x!r} is not a number") from None
     columns = {name: np.asarray(v, dtype=np.float64) for name, v in cells.items()}
     steps = columns.get("step", np.zeros(0))
-    if not np.isfinite(steps).all():
-        i = int(np.flatnonzero(~np.isfinite(steps))[0])
-        raise MetricsError(f"{path} line {i + 2}: step {steps[i]:g} is not a finite number")
-    if (np.diff(steps) < 0).any():
-        i = int(np.flatnonzero(np.diff(steps) < 0)[0]) + 1
-        raise MetricsError(
-            f"{path} line {i + 2}: step {steps[i]:g} after {steps[i - 1]:g} "
-            "(two runs writing into one file?)"
-        )
+    bad = ~np.isfinite(steps) | (np.diff(steps, prepend=-np.inf) < 0)
+    if bad.any():
+        i = int(np.argmax(bad))
+        why = f"after {steps[i - 1]:g} (two runs writing into one file?)"
+        why = why if np.isfinite(steps[i]) else "is not a finite number"
+        raise MetricsError(f"{path} line {i + 2}: step {steps[i]:g} {why}")
     return Curve(steps, columns.get("return", np.zeros(0)), columns, partial=last != "")
 
 
 def running_mean(values: ArrayLike, window: int = 100) -> NDArray[np.float64]:
-    """The mean of the last ``window`` values at each index (of all of them, before ``window``).
-
-    This is ``mean_return_100`` of ``metrics.csv`` when given the returns.
+    """The mean of the last ``window`` values at each index (``mean_return_100`` of the returns).
 
     Example:
         >>> running_mean([1.0, 3.0, 5.0, 7.0], window=2).tolist()
@@ -259,12 +224,5 @@ def running_mean(values: ArrayLike, window: int = 100) -> NDArray[np.float64]:
     return (total[end] - total[start]) / (end - start)  # type: ignore[no-any-return]
 
 
-__all__ = [
-    "METRICS_FIELDS",
-    "TENSORBOARD_TAGS",
-    "Curve",
-    "MetricsError",
-    "MetricsLog",
-    "read_curve",
-    "running_mean",
-]
+__all__ = ["METRICS_FIELDS", "TENSORBOARD_TAGS", "Curve", "MetricsError", "MetricsLog"]
+__all__ += ["read_curve", "running_mean"]
