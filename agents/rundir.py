@@ -1,13 +1,11 @@
 """Claiming run directories for ``saei-train``: one run at a time, checked before anything is built.
 
-The lock is :func:`fcntl.flock` on ``DIR/.saei.lock`` (which also records the
-holder's pid). The kernel drops a flock when its last descriptor closes,
-however the process ends (``kill -9`` included), so no lock outlives its run.
+The lock is :func:`fcntl.flock` on ``DIR/.saei.lock`` (with the holder's pid), which the kernel
+drops however the process ends (``kill -9`` included). ``--overwrite`` removes :data:`RUN_FILES`.
 """
 
 import contextlib
 import fcntl
-import fnmatch
 import itertools
 import os
 import shutil
@@ -25,7 +23,6 @@ LOCK_NAME = ".saei.lock"
 CHECKPOINTS = ("checkpoint.pt", "checkpoint.pt.new")  # committed, and written but not yet renamed
 RUN_FILES: tuple[str, ...] = ("metrics.csv", "summary.json", "learning_curve.png", "tensorboard")
 RUN_FILES += ("eval_*.json", *CHECKPOINTS, *(name + ".tmp" for name in CHECKPOINTS))
-"""What a run writes into its directory (``fnmatch`` patterns); ``--overwrite`` removes these."""
 
 
 class RunDirError(ValueError):
@@ -53,9 +50,8 @@ def unwritable_reason(path: Path) -> str | None:
     """Why no file can be created in directory ``path``, or None if one can.
 
     Example:
-        >>> import tempfile
-        >>> unwritable_reason(Path(tempfile.mkdtemp())), unwritable_reason(Path("/no/such"))
-        (None, 'no such file or directory')
+        >>> unwritable_reason(Path("/no/such"))
+        'no such file or directory'
     """
     try:
         if os.statvfs(path).f_flag & os.ST_RDONLY:
@@ -69,31 +65,22 @@ def _names(paths: Iterable[Path]) -> str:
     return ", ".join(p.name + "/" * p.is_dir() for p in paths)
 
 
-def _remove_empty(dirs: list[Path]) -> None:
-    for d in dirs:  # innermost first; one that is not empty keeps those above it too
-        with contextlib.suppress(OSError):
-            d.rmdir()
-
-
 def _lock(path: Path) -> int:
-    """A descriptor of ``path/LOCK_NAME`` under an exclusive flock, our pid written in it."""
     lock = path / LOCK_NAME
     while True:
         fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            with contextlib.suppress(FileNotFoundError):  # a holder removes it on release:
-                if os.path.samestat(os.fstat(fd), os.stat(lock)):  # keep the one still there
-                    os.ftruncate(fd, 0)
-                    os.write(fd, f"{os.getpid()}\n".encode())
-                    return fd
+            if os.fstat(fd).st_nlink:  # else its last holder unlinked it on release: open again
+                os.ftruncate(fd, 0)
+                os.write(fd, f"{os.getpid()}\n".encode())
+                return fd
         except BlockingIOError:
             os.close(fd)
-            try:
-                pid: int | None = int(lock.read_text())
-            except (OSError, ValueError):
-                pid = None  # the holder is writing it now
-            if pid == os.getpid():
+            pid = ""  # while the holder writes it
+            with contextlib.suppress(OSError):
+                pid = lock.read_text().strip()
+            if pid == str(os.getpid()):
                 raise RunDirLocked(f"{path} is already claimed by this process") from None
             raise RunDirLocked(
                 f"{path} is in use by another run{f' (pid {pid})' if pid else ''}; its lock goes "
@@ -105,28 +92,6 @@ def _lock(path: Path) -> int:
         os.close(fd)
 
 
-def _run_files(path: Path, mode: Mode) -> list[Path]:
-    """The run's own files in run directory ``path``; refuses those that do not fit ``mode``."""
-    found = [
-        p for p in sorted(path.iterdir()) if any(fnmatch.fnmatchcase(p.name, x) for x in RUN_FILES)
-    ]
-    if mode == "fresh" and found:
-        raise RunDirError(
-            f"{path} already holds a run ({_names(found)}); pass --resume to continue it, "
-            "--overwrite to start it again, or choose another --out"
-        )
-    if mode == "resume" and (path / CHECKPOINTS[0]).is_dir():
-        raise RunDirError(f"cannot resume {path}: its {CHECKPOINTS[0]} is a directory, not a file")
-    if mode == "resume" and not any((path / name).exists() for name in CHECKPOINTS):
-        raise RunDirError(
-            f"{path} holds a run that stopped before its first checkpoint ({_names(found)}, "
-            f"no {CHECKPOINTS[0]}): nothing to resume; pass --overwrite to start it again"
-            if found
-            else f"no run to resume in {path} (no {CHECKPOINTS[0]})"
-        )
-    return found if mode == "overwrite" else []
-
-
 def _unlock(path: Path, fd: int) -> None:
     with contextlib.suppress(OSError):  # remove the file unless another run replaced it meanwhile
         if os.path.samestat(os.fstat(fd), os.stat(path / LOCK_NAME)):
@@ -134,16 +99,18 @@ def _unlock(path: Path, fd: int) -> None:
     os.close(fd)
 
 
-class RunDirClaim(contextlib.ExitStack):
-    """Run directories held by this process until :meth:`release` (or the end of a ``with``).
+def _remove_empty(dirs: list[Path]) -> None:
+    for d in dirs:  # innermost first; one that is not empty keeps those above it too
+        with contextlib.suppress(OSError):
+            d.rmdir()
 
-    A :class:`contextlib.ExitStack` of the claim's undo steps: unlock, remove the directories made.
-    """
+
+class RunDirClaim(contextlib.ExitStack):
+    """Run directories held until :meth:`release`: an ExitStack of unlock, remove what was made."""
 
     def __init__(self) -> None:
         super().__init__()
         self._to_clear: list[Path] = []
-        self.callback(self._to_clear.clear)  # undone last: nothing is cleared once released
 
     def _take(self, path: Path, mode: Mode) -> None:
         if path.exists() and not path.is_dir():
@@ -160,12 +127,26 @@ class RunDirClaim(contextlib.ExitStack):
         if why := unwritable_reason(path):
             raise RunDirError(f"cannot write to {path}: {why}")
         self.callback(_unlock, path, _lock(path))
-        self._to_clear += _run_files(path, mode)
+        found = [p for p in sorted(path.iterdir()) if any(map(p.match, RUN_FILES))]
+        if mode == "fresh" and found:
+            raise RunDirError(
+                f"{path} already holds a run ({_names(found)}); pass --resume to continue it, "
+                "--overwrite to start it again, or choose another --out"
+            )
+        if mode == "resume" and (path / CHECKPOINTS[0]).is_dir():
+            raise RunDirError(f"cannot resume {path}: its checkpoint.pt is a directory, not a file")
+        if mode == "resume" and not any((path / name).exists() for name in CHECKPOINTS):
+            raise RunDirError(
+                f"{path} holds a run that stopped before its first checkpoint ({_names(found)}, "
+                "no checkpoint.pt): nothing to resume; pass --overwrite to start it again"
+                if found
+                else f"no run to resume in {path} (no checkpoint.pt)"
+            )
+        self._to_clear += found if mode == "overwrite" else []
 
     def clear(self) -> list[Path]:
         """Mode ``"overwrite"``: remove the run's own files found when claimed; returns them."""
-        removed = self._to_clear[:]
-        self._to_clear.clear()
+        removed, self._to_clear = self._to_clear, []
         for run, files in itertools.groupby(removed, key=lambda p: p.parent):
             print(f"saei-train: note: overwriting {run}: removing {_names(files)}", file=sys.stderr)
         for p in removed:
@@ -175,9 +156,8 @@ class RunDirClaim(contextlib.ExitStack):
                 raise RunDirError(f"cannot remove {p}: {os_error_reason(exc)}") from None
         return removed
 
-    def release(self) -> None:
-        """Unlock every directory, and remove the directories this claim created if empty."""
-        self.close()
+    release = contextlib.ExitStack.close
+    """Unlock every directory, and remove the directories this claim created if empty."""
 
 
 def claim_run_dirs(
@@ -185,20 +165,15 @@ def claim_run_dirs(
 ) -> RunDirClaim:
     """Claim run directories ``paths`` (one per seed) for a run, before it is built: all, or none.
 
-    Refusals raise :class:`RunDirError` (:class:`RunDirLocked` if a live process holds one),
-    a one-line message, after removing whatever the claim had created.
-
-    Args:
-        paths: the run directories; created with their parents unless ``mode="resume"``.
-        mode: ``"fresh"`` (none of :data:`RUN_FILES` there yet), ``"resume"`` (needs
-            ``checkpoint.pt``) or ``"overwrite"`` (as fresh, then :meth:`RunDirClaim.clear`).
-        clear_now: call :meth:`RunDirClaim.clear` before returning.
+    ``"fresh"`` needs none of :data:`RUN_FILES` there, ``"resume"`` a ``checkpoint.pt``,
+    ``"overwrite"`` removes them on :meth:`RunDirClaim.clear` (at once with ``clear_now``).
+    A refusal undoes the claim and raises a one-line :class:`RunDirError` (or RunDirLocked).
 
     Example:
         >>> import tempfile
         >>> d = Path(tempfile.mkdtemp()) / "runs" / "seed0"
         >>> with claim_run_dirs([d], "fresh"):
-        ...     _ = (d / "metrics.csv").write_text("step,episode,return,length\\n")
+        ...     _ = (d / "metrics.csv").write_text("step\\n")
         >>> with claim_run_dirs([d], "overwrite") as claim:
         ...     [p.name for p in claim.clear()], [p.name for p in d.iterdir()]
         (['metrics.csv'], ['.saei.lock'])
@@ -220,8 +195,6 @@ def claim_run_dirs(
     return claim
 
 
-def claim_run_dir(
-    path: str | os.PathLike[str], mode: Mode = "fresh", *, clear_now: bool = False
-) -> RunDirClaim:
+def claim_run_dir(path: str | os.PathLike[str], mode: Mode = "fresh", **kw: bool) -> RunDirClaim:
     """:func:`claim_run_dirs` for one directory."""
-    return claim_run_dirs([path], mode, clear_now=clear_now)
+    return claim_run_dirs([path], mode, **kw)
