@@ -22,6 +22,8 @@ from agents.ensemble import clip_grad_norm_per_seed
 LossFn = Callable[[dict[str, torch.Tensor]], tuple[torch.Tensor, Any]]
 #: An optimiser step: ``(optimizer, parameters, their gradients) -> None``, in place.
 OptimizerStep = Callable[[torch.optim.Optimizer, list[torch.Tensor], list[torch.Tensor]], None]
+#: The param-group options that torch's functional ``adam`` and ``rmsprop`` both take.
+_SHARED_OPTIONS = "foreach capturable differentiable maximize lr eps weight_decay".split()
 
 
 def prepare_state(optimizer: torch.optim.Optimizer) -> None:
@@ -70,45 +72,22 @@ def optimizer_step(
     """
     (group,) = optimizer.param_groups
     state = [optimizer.state[p] for p in params]
-    steps = [s["step"] for s in state]
-    common = {
-        "foreach": group["foreach"],
-        "capturable": group["capturable"],
-        "differentiable": group["differentiable"],
-        "maximize": group["maximize"],
-        "lr": group["lr"],
-        "eps": group["eps"],
-        "weight_decay": group["weight_decay"],
-    }
+    kw = {key: group[key] for key in _SHARED_OPTIONS}
+
+    def buffers(*names: str) -> list[list[torch.Tensor]]:
+        # torch creates an optional buffer (max_exp_avg_sq, grad_avg, ...) only when in use
+        return [[s[name] for s in state] if name in state[0] else [] for name in names]
+
     if isinstance(optimizer, torch.optim.Adam):
-        amsgrad = group["amsgrad"]
-        adam(
-            params,
-            grads,
-            [s["exp_avg"] for s in state],
-            [s["exp_avg_sq"] for s in state],
-            [s["max_exp_avg_sq"] for s in state] if amsgrad else [],
-            steps,
-            fused=group["fused"] and not torch.compiler.is_compiling(),
-            decoupled_weight_decay=group["decoupled_weight_decay"],
-            amsgrad=amsgrad,
-            beta1=group["betas"][0],
-            beta2=group["betas"][1],
-            **common,
-        )
+        kw.update({key: group[key] for key in ("amsgrad", "decoupled_weight_decay")})
+        kw.update(beta1=group["betas"][0], beta2=group["betas"][1])
+        kw["fused"] = group["fused"] and not torch.compiler.is_compiling()
+        avg, avg_sq, max_avg_sq, steps = buffers("exp_avg", "exp_avg_sq", "max_exp_avg_sq", "step")
+        adam(params, grads, avg, avg_sq, max_avg_sq, steps, **kw)
     elif isinstance(optimizer, torch.optim.RMSprop):
-        rmsprop(
-            params,
-            grads,
-            [s["square_avg"] for s in state],
-            [s["grad_avg"] for s in state] if group["centered"] else [],
-            [s["momentum_buffer"] for s in state] if group["momentum"] > 0 else [],
-            steps,
-            alpha=group["alpha"],
-            momentum=group["momentum"],
-            centered=group["centered"],
-            **common,
-        )
+        kw.update({key: group[key] for key in ("alpha", "momentum", "centered")})
+        sq_avg, avg, momentum, steps = buffers("square_avg", "grad_avg", "momentum_buffer", "step")
+        rmsprop(params, grads, sq_avg, avg, momentum, steps, **kw)
     else:
         raise TypeError(f"expected a torch.optim.Adam or RMSprop, got {type(optimizer).__name__}")
 
