@@ -1,20 +1,12 @@
 """Why a learner falls short: its critic against Monte-Carlo returns, its gradient norms.
 
-For each run directory of ``saei-train psadpg`` or ``dqn``, plays
-``--episodes`` held-out episodes (reset seeds from the run's evaluation seed +
-50000, so neither training nor ``saei-eval`` saw them) with the policy the
-critic values: PSADPG samples a ~ mu(s) through its surrogate env, DQN acts
-greedily. On every visited state it compares the critic's value of that policy
-(PSADPG Q(s, mu(s)), twin critics: the minimum; DQN max_a q(s, a)) with the
-discounted return that followed (with the rewards clipped where training
-clipped them), plus the soft value's entropy terms where the run learned
-with an entropy bonus, as its k-step target adds them (see
-:func:`soft_returns`). Episodes that did not terminate (a time limit, or
-``--max-steps``) lose their last ``3 / (1 - gamma)`` states, their returns
-being unfinished (with gamma = 1, all of them). PSADPG also reports, on
-the same states, the norm of the actor's gradient (of its loss, entropy term
-included) and of dQ/dp at mu(s) along the simplex (the part that can move mu),
-and mu(s)'s entropy.
+For each ``saei-train psadpg`` or ``dqn`` run, plays ``--episodes`` held-out episodes (reset
+seeds from the run's evaluation seed + 50000) with the policy the critic values (PSADPG: a ~
+mu(s) through its surrogate env; DQN: greedy) and compares, on every visited state, the
+critic's value of that policy (PSADPG Q(s, mu(s)), twin critics the minimum; DQN max_a q)
+with the discounted return that followed (rewards clipped where training clipped them, plus
+the soft value's entropy terms: :func:`soft_returns`). PSADPG also gets the norms of the
+actor loss's gradient and of dQ/dp at mu(s) along the simplex, and mu(s)'s entropy.
 
     python benchmarks/critic_diagnosis.py \\
         runs/minatar/psadpg-exp-ent0.6/psadpg-MinAtar-Breakout-v1-seed*
@@ -34,11 +26,11 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # `benchmarks` as a script
 
-from agents.base import Agent
 from agents.checkpoint import CheckpointError
 from agents.dqn import DQN
 from agents.evaluate import default_seed, load_run
 from agents.psadpg import NEAR_GREEDY, PSADPG, entropy
+from benchmarks.runner import at_least_one
 from saei.evaluation import run_episodes
 
 HELD_OUT_OFFSET = 50_000
@@ -64,21 +56,14 @@ def soft_returns(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The returns one episode's critic learns toward, and which of them are finished.
 
-    G_t = sum_i gamma^i r_(t+i) + sum_(j>=1) gamma^(j k) bonus_(t+j k): the
-    fixed point of the k-step target ``r + ... + gamma^k (Q'(s', mu'(s')) +
-    alpha H(mu'(s')))``, whose entropy term enters at each bootstrap state
-    only. An episode that did not terminate (a time limit, or cut here) has
-    unfinished returns near its end: those within ``3 / (1 - gamma)`` steps of
-    it (with gamma = 1, all) are marked unfinished.
+    G_t = sum_i gamma^i r_(t+i) + sum_(j>=1) gamma^(j k) bonus_(t+j k): the fixed point of
+    the k-step target ``r + ... + gamma^k (Q'(s', mu'(s')) + alpha H(mu'(s')))``. When the
+    episode did not terminate (a time limit, or cut here), the returns within
+    ``3 / (1 - gamma)`` steps of its end (with gamma = 1, all) are unfinished.
 
-    Example:
-        >>> g, done = soft_returns(np.ones(3), np.array([0.1, 0.2, 0.3]), True, 0.5, 1)
-        >>> g.round(3).tolist(), done.tolist()  # G_0 = 1 + .5 (1.2) + .25 (1.3)
-        ([1.925, 1.65, 1.0], [True, True, True])
-        >>> soft_returns(np.ones(4), np.full(4, 1.0), True, 1.0, 2)[0].tolist()  # terms at t + 2
-        [5.0, 4.0, 2.0, 1.0]
-        >>> soft_returns(np.ones(4), np.zeros(4), False, 0.5, 1)[1].tolist()  # 3 / (1 - .5) = 6
-        [False, False, False, False]
+    >>> g, done = soft_returns(np.ones(3), np.array([0.1, 0.2, 0.3]), True, 0.5, 1)
+    >>> g.round(3).tolist(), done.tolist()  # G_0 = 1 + .5 (1.2) + .25 (1.3)
+    ([1.925, 1.65, 1.0], [True, True, True])
     """
     length = len(rewards)
     out = np.zeros(length)
@@ -98,8 +83,7 @@ def diagnose(run_dir: Path, episodes: int, max_steps: int) -> dict[str, Any]:
     """The critic's error against Monte-Carlo returns and the gradient norms of one run."""
     agent, ckpt, task_env = load_run(run_dir)
     cfg = ckpt["config"]
-    is_psadpg = isinstance(agent, PSADPG)
-    mode = "sample" if is_psadpg else "greedy"  # the policy the critic values
+    mode = "sample" if isinstance(agent, PSADPG) else "greedy"  # the policy the critic values
     env = StepLog(agent.wrap_env(task_env, sampling=mode))
     seen: list[np.ndarray] = []
     policy = agent.eval_policy(mode, seed=0)
@@ -111,20 +95,20 @@ def diagnose(run_dir: Path, episodes: int, max_steps: int) -> dict[str, Any]:
     seed = default_seed(cfg.seed, episodes) + HELD_OUT_OFFSET
     played = run_episodes(env, act, episodes, seed=seed, max_steps=max_steps)
     obs = torch.from_numpy(np.stack(seen)).unsqueeze(0)  # (1, steps, ...)
-    value, bonus = _values(agent, obs)
+    if isinstance(agent, PSADPG):
+        value, bonus, gradients = _psadpg(agent, obs)
+    else:
+        assert isinstance(agent, DQN), f"{agent.algo}: only psadpg and dqn runs are diagnosed"
+        with torch.no_grad():
+            value = agent.q(obs).max(-1).values[0].numpy()
+        bonus, gradients = np.zeros_like(value), {}
     rewards = np.asarray(env.rewards)
     if cfg.clip_rewards:  # as training's gym.wrappers.ClipReward(env, -1, 1)
         rewards = np.clip(rewards, -1.0, 1.0)
-    targets, keep, start = [], [], 0
-    for length in played.lengths:
-        end = start + length
-        g, done = soft_returns(
-            rewards[start:end], bonus[start:end], env.terminated[end - 1], cfg.gamma, cfg.n_step
-        )
-        targets.append(g)
-        keep.append(done)
-        start = end
-    g, mask = np.concatenate(targets), np.concatenate(keep)
+    ends = np.cumsum(played.lengths)
+    per = zip(np.split(rewards, ends[:-1]), np.split(bonus, ends[:-1]), ends, strict=True)
+    returns = [soft_returns(r, b, env.terminated[e - 1], cfg.gamma, cfg.n_step) for r, b, e in per]
+    g, mask = (np.concatenate(x) for x in zip(*returns, strict=True))
     if mask.sum() < 2:
         raise ValueError(
             f"{run_dir}: {int(mask.sum())} states with a finished return (episodes that do not "
@@ -143,55 +127,40 @@ def diagnose(run_dir: Path, episodes: int, max_steps: int) -> dict[str, Any]:
         "rmse": float(np.sqrt((error**2).mean())),
         "correlation": float(np.corrcoef(value[mask], g[mask])[0, 1]),
     }
-    if isinstance(agent, PSADPG):
-        out |= _actor_gradients(agent, obs)
-    return out
+    return out | gradients
 
 
-def _values(agent: Agent, obs: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
-    """The critic's value of the policy on ``obs`` and the entropy bonus alpha H(mu(s)) (DQN: 0)."""
-    with torch.no_grad():
-        if isinstance(agent, PSADPG):
-            features = agent.critic.encoder(obs)
-            probs = agent.actor(features)
-            q = agent.critic(features, probs)
-            value = (q.min(0).values if agent.cfg.twin_critics else q)[0]
-            return value.numpy(), (agent.alpha()[0] * entropy(probs[0])).numpy()
-        assert isinstance(agent, DQN), f"{agent.algo}: only psadpg and dqn runs are diagnosed"
-        q_max = agent.q(obs).max(-1).values[0].numpy()
-        return q_max, np.zeros_like(q_max)
-
-
-def _actor_gradients(agent: PSADPG, obs: torch.Tensor) -> dict[str, float]:
-    """Norms of the actor loss's gradient and of dQ/dp's simplex part, mu(s)'s entropy."""
+def _psadpg(agent: PSADPG, obs: torch.Tensor) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
+    """The critic's value of mu on ``obs``, the entropy bonus alpha H(mu(s)), the norms of the
+    actor loss's gradient and of dQ/dp's simplex part, and mu(s)'s entropy."""
     with torch.no_grad():
         features = agent.critic.encoder(obs)
     probs = agent.actor(features)
     q = agent.critic(features, probs)
-    q = q[0] if agent.cfg.twin_critics else q  # the head the actor ascends
-    h = entropy(probs)
-    loss = -(q.mean() + (agent.alpha()[0] * h).mean())
-    grads = torch.autograd.grad(loss, [p for p in agent.actor.parameters()], retain_graph=True)
-    dq_dp = torch.autograd.grad(q.sum(), probs)[0][0]
+    twin = agent.cfg.twin_critics
+    head, value = (q[0], q.min(0).values) if twin else (q, q)  # the head the actor ascends
+    h, alpha = entropy(probs), agent.alpha()[0]
+    loss = -(head.mean() + (alpha * h).mean())
+    grads = torch.autograd.grad(loss, list(agent.actor.parameters()), retain_graph=True)
+    dq_dp = torch.autograd.grad(head.sum(), probs)[0][0]
     tangent = dq_dp - dq_dp.mean(-1, keepdim=True)  # the simplex's directions sum to 0
-    return {
-        "actor_grad_norm": float(torch.linalg.vector_norm(torch.cat([g.flatten() for g in grads]))),
+    norm = torch.linalg.vector_norm(torch.cat([g.flatten() for g in grads]))
+    stats = {
+        "actor_grad_norm": float(norm),
         "dq_dp_tangent_norm": float(tangent.norm(dim=-1).mean()),
-        "policy_entropy": float(h.detach().mean()),
-        "near_greedy_frac": float((probs.max(-1).values > NEAR_GREEDY).float().mean()),
     }
+    stats |= {"policy_entropy": float(h.detach().mean())}
+    stats |= {"near_greedy_frac": float((probs.max(-1).values > NEAR_GREEDY).float().mean())}
+    return value[0].detach().numpy(), (alpha * h[0]).detach().numpy(), stats
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", type=Path)
-    parser.add_argument("--episodes", type=int, default=10)
-    parser.add_argument("--max-steps", type=int, default=5_000)
+    parser.add_argument("--episodes", type=at_least_one, default=10)
+    parser.add_argument("--max-steps", type=at_least_one, default=5_000)
     parser.add_argument("--json", type=Path, help="also write the results here")
     args = parser.parse_args(argv)
-    for flag in ("episodes", "max_steps"):
-        if getattr(args, flag) < 1:
-            parser.error(f"--{flag.replace('_', '-')} must be >= 1, got {getattr(args, flag)}")
     if args.json and not args.json.parent.is_dir():
         parser.error(f"--json {args.json}: {args.json.parent} is not a directory")
     try:
@@ -200,16 +169,13 @@ def main(argv: list[str] | None = None) -> None:
         print(f"critic_diagnosis: {exc}", file=sys.stderr)
         sys.exit(2)
     for r in results:
-        print(
-            f"{r['run']}: {r['states']} states, Q {r['mean_q']:.2f} vs MC {r['mean_mc_return']:.2f}"
-            f" (bias {r['bias']:+.2f}, rmse {r['rmse']:.2f}, corr {r['correlation']:.2f})"
-            + (
-                f", actor grad {r['actor_grad_norm']:.3g}, dQ/dp {r['dq_dp_tangent_norm']:.3g},"
-                f" H {r['policy_entropy']:.2f}, near greedy {r['near_greedy_frac']:.2f}"
-                if "actor_grad_norm" in r
-                else ""
-            )
-        )
+        line = f"{r['run']}: {r['states']} states, Q {r['mean_q']:.2f}"
+        line += f" vs MC {r['mean_mc_return']:.2f} (bias {r['bias']:+.2f}, rmse {r['rmse']:.2f}"
+        line += f", corr {r['correlation']:.2f})"
+        if "actor_grad_norm" in r:
+            line += f", actor grad {r['actor_grad_norm']:.3g}, dQ/dp {r['dq_dp_tangent_norm']:.3g}"
+            line += f", H {r['policy_entropy']:.2f}, near greedy {r['near_greedy_frac']:.2f}"
+        print(line)
     if args.json:
         args.json.write_text(json.dumps(results, indent=1) + "\n")
 

@@ -75,8 +75,8 @@ def test_too_few_finished_states_is_one_line(runs, capsys):
 @pytest.mark.parametrize(
     ("flags", "message"),
     [
-        (["--episodes", "0"], "--episodes must be >= 1, got 0"),
-        (["--max-steps", "-1"], "--max-steps must be >= 1, got -1"),
+        (["--episodes", "0"], "argument --episodes: must be at least 1, got 0"),
+        (["--max-steps", "-1"], "argument --max-steps: must be at least 1, got -1"),
         (["--json", "/no/such/dir/x.json"], "--json /no/such/dir/x.json: /no/such/dir is not a"),
     ],
 )
