@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import stat
 import sys
 from pathlib import Path
 from typing import Any
@@ -53,24 +52,15 @@ def _checkpoint_path(run_dir: Path) -> Path:
     """``run_dir/checkpoint.pt``, after checking it is a file the OS lets us reach."""
     path = run_dir / "checkpoint.pt"
     try:
-        if stat.S_ISDIR(path.stat().st_mode):
+        if path.is_dir():
             raise CheckpointError(f"{path} is a directory, not a checkpoint file")
-    except (FileNotFoundError, NotADirectoryError):
-        try:
-            seeds = sorted(
-                str(p) for p in run_dir.iterdir() if p.is_dir() and RUN_NAME.match(p.name)
-            )
-        except OSError:
-            seeds = []
-        if seeds:
-            raise CheckpointError(
-                f"no checkpoint at {path}: {run_dir} holds the runs of a batch; "
-                f"evaluate one at a time: {' '.join(seeds)}"
-            ) from None
-        raise CheckpointError(f"no checkpoint at {path}") from None
+        if path.exists():
+            return path
     except OSError as exc:
         raise CheckpointError(f"cannot read {path}: {os_error_reason(exc)}") from None
-    return path
+    runs = sorted(str(p) for p in run_dir.glob("*") if p.is_dir() and RUN_NAME.match(p.name))
+    batch = f": {run_dir} holds the runs of a batch; evaluate one at a time: {' '.join(runs)}"
+    raise CheckpointError(f"no checkpoint at {path}" + (batch if runs else ""))
 
 
 def load_run(run_dir: str | Path) -> tuple[Agent, dict[str, Any], gym.Env[Any, Any]]:

@@ -102,7 +102,7 @@ def load_run(
             raise TypeError(algo)
     except FileNotFoundError:
         pass
-    except (OSError, ValueError, LookupError, TypeError, AttributeError):
+    except (OSError, ValueError, LookupError, TypeError):
         note(f"{path / 'summary.json'} is unreadable; grouping {path} by its name")
     else:
         label = _variant(algo, data.get("config") or {}) + (f", {env}" if env else "")

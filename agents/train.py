@@ -192,14 +192,10 @@ def resolve_config(algo: str, given: dict[str, Any]) -> Any:
 
 def _prepare(algo: str, args: dict[str, Any]) -> tuple[Trainer, list[Path]]:
     """Check the flags, then build the trainer (claiming its run directories)."""
-    resume = bool(args.pop("resume", False))
-    overwrite = bool(args.pop("overwrite", False))
-    options = {
-        "progress": not args.pop("no_progress", False),
-        "device": args.pop("device", "cpu"),
-        "compile": args.pop("compile", "auto"),
-        "tensorboard": args.pop("tensorboard", None),
-    }
+    resume, overwrite = args.pop("resume", False), args.pop("overwrite", False)
+    progress = not args.pop("no_progress", False)
+    options = {"progress": progress, "compile": args.pop("compile", "auto")}
+    options |= {name: args.pop(name) for name in ("device", "tensorboard") if name in args}
     out, many = args.pop("out", None), "seeds" in args
     seeds = args.pop("seeds") if many else [args.pop("seed", 0)]
     check_seeds(seeds)
@@ -209,7 +205,7 @@ def _prepare(algo: str, args: dict[str, Any]) -> tuple[Trainer, list[Path]]:
     else:
         dirs = [default_out(algo, env_id, s, out or Path("runs")) for s in seeds]
     cfg = None if resume else resolve_config(algo, {**args, "seed": seeds[0]})
-    if options["tensorboard"] is not None:
+    if "tensorboard" in options:
         check_tensorboard(options["tensorboard"])
     extend = args.get("total_steps") if resume else None
     trainer = Trainer(
@@ -255,13 +251,9 @@ def main(argv: list[str] | None = None) -> int:
     if len(dirs) > 1 and _write_learning_curve(dirs, combined):
         print(f"learning curve of all seeds -> {combined}")
     for s, d in zip(summaries, dirs, strict=True):
-        mean = s["final_mean_return_100"]
-        print(
-            f"{algo} {s['env_id']} seed {s['seed']}: {s['total_steps']} steps, "
-            f"{s['episodes']} episodes, mean_return_100 "
-            + ("n/a" if mean is None else f"{mean:.2f}")
-            + f" -> {d}"
-        )
+        mean = "n/a" if s["final_mean_return_100"] is None else f"{s['final_mean_return_100']:.2f}"
+        steps = f"{s['total_steps']} steps, {s['episodes']} episodes"
+        print(f"{algo} {s['env_id']} seed {s['seed']}: {steps}, mean_return_100 {mean} -> {d}")
     rate = summaries[0]["env_steps_per_s"]
     if rate is not None:
         print(f"{rate * len(dirs):.0f} env steps/s over {len(dirs)} seed(s)")
