@@ -1,18 +1,15 @@
 """Networks for K seeds at once (:mod:`agents.ensemble` layers): encoders, actor, critics.
 
-An *encoder* flattens vectors or runs a ReLU conv stack over ``(C, H, W)`` frames
-(uint8 scaled by 1/255); the paper's fully connected layers follow (tanh for vectors,
-ReLU for frames). PSADPG's critics Q(s, p), by name (:func:`make_critic`):
+An encoder flattens vectors or runs a ReLU conv stack over ``(C, H, W)`` frames; the
+paper's fully connected layers follow (tanh for vectors, ReLU for frames). The critic
+(and DQN's q-network) owns the encoder; PSADPG's actor reads it with gradients stopped,
+as DrQ and SAC-AE do. PSADPG's critics Q(s, p) (:func:`make_critic`):
 
-- ``expected``: Q(s, p) = p . q(s), the surrogate Q of the theorem: linear in p,
-  Q(s, one_hot(a)) is the task Q-value and dQ/dp = q(s).
-- ``concat``: the paper's state embedding concatenated with p and merged by a fully
-  connected layer, *with a nonlinearity after the merge*.
+- ``expected``: Q(s, p) = p . q(s), the surrogate Q of the theorem (dQ/dp = q(s));
+- ``concat``: the paper's state embedding and p merged by a fully connected layer,
+  *with a nonlinearity after the merge*;
 - ``concat-linear``: the paper's words read literally ("linearly merged"), which collapse
   to Q(s, p) = f(s) + c . p, the same dQ/dp in every state; kept to show that defect.
-
-The critic (and DQN's q-network) owns the encoder; PSADPG's actor reads its output with
-gradients stopped, as DrQ and SAC-AE do.
 """
 
 from __future__ import annotations
@@ -33,14 +30,12 @@ from agents.envs import ObservationSpaceError
 #: Conv layers ``(out_channels, kernel, stride)`` by frame size.
 NATURE_CONV = ((32, 8, 4), (64, 4, 2), (64, 3, 1))
 MINATAR_CONV = ((16, 3, 1),)
-ACTIVATIONS: dict[str | None, Callable[[torch.Tensor], torch.Tensor]] = {
-    "tanh": torch.tanh,
-    "relu": F.relu,
-    None: lambda x: x,
-}
+Space = gym.Space[Any]
+Activation = Callable[[torch.Tensor], torch.Tensor]
+ACTIVATIONS: dict[str | None, Activation] = {"tanh": torch.tanh, "relu": F.relu, None: lambda x: x}
 
 
-def is_image_space(space: gym.Space[Any]) -> bool:
+def is_image_space(space: Space) -> bool:
     """Whether ``space`` holds channel-first frame stacks ``(C, H, W)``.
 
     Example:
@@ -72,17 +67,16 @@ class Encoder(nn.Module):
         (3136, 'relu', torch.Size([1, 2, 3136]))
     """
 
-    def __init__(self, gens: Generators, obs_space: gym.Space[Any]) -> None:
+    def __init__(self, gens: Generators, obs_space: Space) -> None:
         super().__init__()
         if not isinstance(obs_space, gym.spaces.Box):
             raise ObservationSpaceError(f"expected a Box observation space, got {obs_space}")
-        self.image = is_image_space(obs_space)
-        #: The activation of the fully connected layers that read these features.
-        self.activation = "relu" if self.image else "tanh"
+        image = is_image_space(obs_space)
+        self.activation = "relu" if image else "tanh"  # of the layers that read the features
         self.scale = 1.0 / 255.0 if obs_space.dtype == np.uint8 else 1.0
         self.conv: EnsembleConvStack | None = None
         self.out_dim = int(np.prod(obs_space.shape))
-        if self.image:
+        if image:
             channels, *frame = obs_space.shape
             layers = conv_layers(frame)
             for _, kernel, stride in layers:
@@ -104,7 +98,7 @@ class Encoder(nn.Module):
 
 
 class Actor(nn.Module):
-    """Deterministic surrogate policy mu(s): features -> hidden -> n logits -> softmax.
+    """The deterministic surrogate policy mu(s): features, hidden layer, softmax.
 
     Example:
         >>> p = Actor([torch.Generator()], 6, 64, 3, "tanh")(torch.zeros(1, 2, 6))
@@ -124,9 +118,9 @@ class Actor(nn.Module):
 
 
 class _Torso(nn.Module):
-    """An encoder and the fully connected layer after it (the networks' shared start)."""
+    """An encoder and the fully connected layer after it."""
 
-    def __init__(self, gens: Generators, obs_space: gym.Space[Any], hidden: int) -> None:
+    def __init__(self, gens: Generators, obs_space: Space, hidden: int) -> None:
         super().__init__()
         self.encoder = Encoder(gens, obs_space)
         self.fc = EnsembleLinear(gens, self.encoder.out_dim, hidden)
@@ -136,7 +130,7 @@ class _Torso(nn.Module):
 
 
 class QNetwork(_Torso):
-    """DQN's q(s): encoder -> hidden -> one output per action, optionally dueling.
+    """DQN's q(s): encoder, hidden layer, one output per action, optionally dueling.
 
     Example:
         >>> net = QNetwork([torch.Generator()], gym.spaces.Box(-1, 1, (6,)), 64, 3, dueling=True)
@@ -145,12 +139,7 @@ class QNetwork(_Torso):
     """
 
     def __init__(
-        self,
-        gens: Generators,
-        obs_space: gym.Space[Any],
-        hidden: int,
-        n_actions: int,
-        dueling: bool = False,
+        self, gens: Generators, obs_space: Space, hidden: int, n_actions: int, dueling: bool = False
     ) -> None:
         super().__init__(gens, obs_space, hidden)
         self.head = EnsembleLinear(gens, hidden, n_actions)
@@ -176,7 +165,7 @@ class ExpectedCritic(nn.Module):
         True
     """
 
-    def __init__(self, gens: Generators, obs_space: gym.Space[Any], hidden: int, n_actions: int):
+    def __init__(self, gens: Generators, obs_space: Space, hidden: int, n_actions: int):
         super().__init__()
         self.q = QNetwork(gens, obs_space, hidden, n_actions)
         self.encoder = self.q.encoder
@@ -186,7 +175,7 @@ class ExpectedCritic(nn.Module):
 
 
 class ConcatCritic(_Torso):
-    """The paper's critic: state embedding, merged with p, then ``merge_activation`` (or none).
+    """The paper's critic: the state embedding and p merged, then ``merge_activation``.
 
     Example:
         >>> critic = ConcatCritic([torch.Generator()], gym.spaces.Box(-1, 1, (6,)), 64, 3, "tanh")
@@ -195,17 +184,12 @@ class ConcatCritic(_Torso):
     """
 
     def __init__(
-        self,
-        gens: Generators,
-        obs_space: gym.Space[Any],
-        hidden: int,
-        n_actions: int,
-        merge_activation: str | None,
-    ) -> None:
+        self, gens: Generators, obs_space: Space, hidden: int, n_actions: int, merge: str | None
+    ):
         super().__init__(gens, obs_space, hidden)
         self.merge = EnsembleLinear(gens, hidden + n_actions, hidden)
         self.out = EnsembleLinear(gens, hidden, 1)
-        self.merge_activation = merge_activation
+        self.merge_activation = merge
 
     def forward(self, features: torch.Tensor, probs: torch.Tensor) -> torch.Tensor:
         merged = self.merge(torch.cat((self.embed(features), probs), dim=-1))
@@ -217,9 +201,7 @@ Critic = ExpectedCritic | ConcatCritic
 
 
 class TwinCritic(nn.Module):
-    """Two critics of one kind on one shared encoder: ``Q_1(s, p), Q_2(s, p)``, shape ``(2, K, B)``.
-
-    Each head has its own layers after the encoder, initialised apart, as TD3's twin critics.
+    """TD3's twin critics of one kind on one shared encoder, ``(2, K, B)``, initialised apart.
 
     Example:
         >>> twin = TwinCritic("expected", [torch.Generator()], gym.spaces.Box(-1, 1, (6,)), 64, 3)
@@ -227,9 +209,7 @@ class TwinCritic(nn.Module):
         torch.Size([2, 1, 2])
     """
 
-    def __init__(
-        self, kind: str, gens: Generators, obs_space: gym.Space[Any], hidden: int, n_actions: int
-    ) -> None:
+    def __init__(self, kind: str, gens: Generators, obs_space: Space, hidden: int, n_actions: int):
         super().__init__()
         first, second = (make_critic(kind, gens, obs_space, hidden, n_actions) for _ in range(2))
         self.heads = nn.ModuleList([first, second])
@@ -243,7 +223,7 @@ class TwinCritic(nn.Module):
 
 
 def make_critic(
-    kind: str, gens: Generators, obs_space: gym.Space[Any], hidden: int, n_actions: int
+    kind: str, gens: Generators, obs_space: Space, hidden: int, n_actions: int
 ) -> Critic:
     """Build the critic named ``kind`` (:data:`agents.config.CRITICS`).
 

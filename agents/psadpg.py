@@ -1,23 +1,14 @@
 """PSADPG: probability surrogate action deterministic policy gradient.
 
-Wang & Jing, Algorithm 1: DDPG where the action is the probability vector p of a
-softmax actor, acting only through ``saei.SurrogateProbabilityEnv``, which samples the
-task action from p. The agent explores with p' = (1 - eps) p + eps / n and stores the
-one-hot of the action the env sampled (``info["task_action"]``). Corrections to the
-paper (``docs/results.md``): the target stops only at termination,
-``y = r + gamma**k * (1 - terminated) * Q'(s', mu'(s'))``, and the default ``concat``
-critic has a nonlinearity after the merge (read literally it is linear in p, see
-:mod:`agents.networks`). On frames the actor reads the critic's conv encoder with
-gradients stopped (DrQ, SAC-AE).
-
-Options beyond the paper (:class:`~agents.config.PSADPGConfig`), each off by default:
-``store="interpolated"``, DA-AC's interpolated critic learning (ICL, ``docs/minatar.md``;
-one critic, actor target and hard target copies kept); ``critic="expected"``,
-Q(s, p) = p . q(s); ``twin_critics``, the target takes the heads' minimum; and
-``ent_coef``, an entropy floor ``alpha * H(mu(s))`` in the actor's objective and the
-soft value in the target, alpha fixed or learned per seed. Each episode's row of
-``metrics.csv`` reports mu(s)'s mean entropy in nats (``policy_entropy``) and the
-fraction of its steps where max mu(s) > 0.99 (``near_greedy_frac``).
+Wang & Jing, Algorithm 1: DDPG where the action is the probability vector p of a softmax
+actor, acting only through ``saei.SurrogateProbabilityEnv``, which samples the task action
+from p. The agent explores with p' = (1 - eps) p + eps / n and stores the one-hot of the
+action the env sampled (``info["task_action"]``). Corrections to the paper
+(``docs/results.md``): the target ``y = r + gamma**k * (1 - terminated) * Q'(s', mu'(s'))``
+stops only at termination, and the default ``concat`` critic has a nonlinearity after the
+merge (:mod:`agents.networks`). The options beyond the paper (ICL, the ``expected`` and
+twin critics, the entropy floor) are :class:`~agents.config.PSADPGConfig`'s, each off by
+default.
 """
 
 from __future__ import annotations
@@ -103,11 +94,9 @@ class PSADPG(Agent):
         self.fixed_alpha = cfg.alpha()
         self.target_entropy = cfg.target_entropy_ratio * float(np.log(n))
         if self.fixed_alpha is None:  # each seed's log alpha, (K, 1), from alpha = 1
-            log_alpha = torch.nn.Parameter(torch.zeros(self.k, 1, device=self.device))
-            self.log_alpha = self.modules["log_alpha"] = torch.nn.ParameterDict(
-                {"value": log_alpha}
-            )
-            self.optimizers["alpha"] = torch.optim.Adam([log_alpha], lr=cfg.lr)
+            zeros = torch.zeros(self.k, 1, device=self.device)
+            self.log_alpha = self.modules["log_alpha"] = torch.nn.ParameterDict({"value": zeros})
+            self.optimizers["alpha"] = torch.optim.Adam(self.log_alpha.parameters(), lr=cfg.lr)
         self._stats: dict[str, np.ndarray] = {}
 
     def alpha(self) -> torch.Tensor:
@@ -153,8 +142,7 @@ class PSADPG(Agent):
         onehot: np.ndarray = self._eye[task_actions - self.action_start]
         if self.cfg.store == "onehot":
             return onehot
-        both: np.ndarray = np.concatenate([onehot, np.asarray(probs, np.float32)], axis=-1)
-        return both
+        return np.concatenate([onehot, np.asarray(probs, np.float32)], axis=-1)
 
     def critic_input(self, stored: torch.Tensor) -> torch.Tensor:
         """The critic's action input: the stored ``(K, B, width)`` vector itself, or ICL's.
@@ -207,9 +195,8 @@ class PSADPG(Agent):
             # tie_weights=False: torch restores an aliased submodule (the encoder, also
             # critic.q.encoder) with the swapped-in tensors otherwise; the alias needs no tying.
             q = functional_call(critic, params, (features, critic_action), tie_weights=False)
-            loss = (
-                td_loss(q, target.expand_as(q), huber).sum(0) if twin else td_loss(q, target, huber)
-            )
+            loss = td_loss(q, target.expand_as(q), huber)  # (2, K) for twin critics
+            loss = loss.sum(0) if twin else loss
             return loss.sum(), loss
 
         loss = self.descend(self.critic_opt, critic, td)
@@ -252,8 +239,6 @@ class PSADPG(Agent):
 
     def eval_policy(self, mode: str = "greedy", seed: int | None = None) -> Callable[[Any], Any]:
         """Seed 0's mu(s): the surrogate env of :meth:`wrap_env` does the sampling (or argmax)."""
-
-        def surrogate_action(obs: Any) -> np.ndarray:
-            return self.probs(self.obs_tensor(np.asarray(obs)[None]))[0, 0].double().cpu().numpy()
-
-        return surrogate_action
+        return lambda obs: (
+            self.probs(self.obs_tensor(np.asarray(obs)[None]))[0, 0].double().cpu().numpy()
+        )
