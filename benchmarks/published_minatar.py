@@ -1,21 +1,12 @@
 """Read MinAtar's published DQN curves off their image, at given frame counts.
 
-MinAtar's README ("Results") shows its learning curves only as a picture,
-``img/learning_curves.gif``: five panels, the moving average of returns over
-100 episodes against frames (0 to 5 million), 30 seeds, the full action set.
-docs/minatar.md compares our DQN with those curves; this script is how their
-values are read, so that the reading can be repeated and checked.
-
-How a panel is read (:func:`read_curve`): its frame is found from the spines
-(the columns and rows with the most near-black pixels), its tick marks from
-the near-black pixels just outside the left and bottom spines, and pixel
-positions are mapped to values by a linear fit of the tick marks to their
-labels (the labels are given in :data:`PANELS`: this script reads no text).
-The curve's value at a frame is the median height of its colour's pixels in
-the 3-pixel column there; where another curve covers it, no pixel of its
-colour is left and the value is ``None``.
-
-Get the image from MinAtar's repository at the commit the docs cite::
+MinAtar's README shows its learning curves only as ``img/learning_curves.gif``: five panels,
+the moving average of returns over 100 episodes against frames (0 to 5 million), 30 seeds.
+docs/minatar.md compares our DQN with them; this script reads them, repeatably. A panel's
+frame is found from its spines, its tick marks just outside them, and pixels map to values
+by a linear fit of the marks to their labels (:data:`PANELS`; no text is read). The value at
+a frame is the median height of the curve colour's pixels in the 3-pixel column there;
+``None`` where another curve covers it. The image, at the commit the docs cite::
 
     curl -LO https://raw.githubusercontent.com/kenjyoung/MinAtar/4241f24685622cfb52f843cab9bbcf385a53484a/img/learning_curves.gif
     python benchmarks/published_minatar.py learning_curves.gif --frames 100000 300000 500000
@@ -24,18 +15,16 @@ Get the image from MinAtar's repository at the commit the docs cite::
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-#: MinAtar's DQN colour in the image (palette entry, exact in the GIF).
-DQN_BLUE = (1, 115, 178)
-#: Pixels within this RGB distance of a colour count as that colour: the
-#: curve's anti-aliased edge (44, 116, 179) is in, the AC(0.8) green
-#: (2, 158, 115), 76 away, and the pale seed band are out.
+DQN_BLUE = (1, 115, 178)  # MinAtar's DQN colour (a palette entry, exact in the GIF)
+#: Pixels within this RGB distance of a colour are that colour: the curve's anti-aliased edge
+#: (44, 116, 179) is in, the AC(0.8) green (2, 158, 115), 76 away, and the seed band are out.
 COLOUR_TOLERANCE = 50.0
 #: Pixels darker than this in every channel are spines or tick marks.
 DARK = 60
@@ -43,15 +32,9 @@ DARK = 60
 X_TICKS = tuple(m * 1_000_000 for m in range(6))
 
 
-@dataclasses.dataclass(frozen=True)
-class Panel:
-    """Where one game's panel lies in the image, and its y tick labels.
-
-    Args:
-        box: ``(left, top, right, bottom)`` pixels of a region holding the
-            whole axes frame and its tick marks, and no other panel's frame.
-        y_ticks: the y tick labels, bottom to top.
-    """
+class Panel(NamedTuple):
+    """``box``: ``(left, top, right, bottom)`` pixels holding one game's axes frame and tick
+    marks, and no other panel's frame; ``y_ticks``: its y tick labels, bottom to top."""
 
     box: tuple[int, int, int, int]
     y_ticks: tuple[float, ...]
@@ -68,8 +51,7 @@ PANELS: dict[str, Panel] = {
 
 
 def _spines(dark: NDArray[np.bool_], axis: int) -> tuple[int, int]:
-    """The first and last line (column for axis 0, row for axis 1) that is
-    mostly dark: the two spines across that direction."""
+    """The first and last mostly dark column (axis 0) or row (axis 1): two spines."""
     counts = dark.sum(axis=axis)
     lines = np.flatnonzero(counts >= 0.8 * counts.max())
     return int(lines[0]), int(lines[-1])
@@ -99,20 +81,10 @@ def read_curve(
     colour: tuple[int, int, int] = DQN_BLUE,
     x_ticks: Sequence[float] = X_TICKS,
 ) -> list[float | None]:
-    """The values of the curve drawn in ``colour`` at ``frames``, read off one panel.
-
-    Args:
-        rgb: ``(height, width, 3)`` pixels holding one axes frame with its
-            left and bottom tick marks.
-        y_ticks: the y tick labels, bottom to top (``x_ticks``: left to right).
-        frames: where to read the curve, in x-axis units.
-
-    Returns:
-        One value per frame count; ``None`` where another curve lies on top.
-
-    Raises:
-        ValueError: the tick marks found differ from the labels, or a frame
-            count lies outside the x axis.
+    """The values at ``frames`` of the curve drawn in ``colour`` on one panel's pixels, its
+    ticks labelled ``y_ticks`` (bottom to top) and ``x_ticks``; ``None`` where another curve
+    lies on top. ValueError when the tick marks found differ from the labels, or a frame lies
+    outside the x axis.
 
     Example:
         >>> rgb = np.full((60, 80, 3), 255, np.uint8)
@@ -166,8 +138,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     print("| game | " + " | ".join(f"DQN at {f / 1e6:g}M" for f in args.frames) + " |")
     print("|---|" + "---|" * len(args.frames))
     for game, values in table.items():
-        cells = ("hidden" if v is None else f"{v:.2f}" for v in values)
-        print(f"| {game} | " + " | ".join(cells) + " |")
+        print(
+            f"| {game} | "
+            + " | ".join("hidden" if v is None else f"{v:.2f}" for v in values)
+            + " |"
+        )
 
 
 if __name__ == "__main__":

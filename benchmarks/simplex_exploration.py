@@ -1,13 +1,11 @@
 """SB3 TD3 + SimplexTD3Policy on CartPole-v1: which exploration, measured over seeds.
 
-Variants (``--variants``): ``none`` (the env's categorical draw only, as DA-AC),
-``floor`` (:class:`SimplexFloorNoise`, eps 1 -> 0.05 over the first half of
-the steps), ``entropy`` (``ent_coef`` 0.05 in the actor's objective) and
-``floor+entropy``. Each seed trains ``--steps`` steps through
-``saei.make("CartPole-v1")`` with ``OneHotReplayBuffer`` and the settings of
-:func:`saei.integrations.sb3_presets.continuous_preset` and is evaluated
-greedily on the raw env (``evaluate_on_task``, 10 episodes). Results are kept
-per (variant, seed) in ``--out`` (JSON), so a rerun only trains what is missing.
+Variants: ``none`` (the env's categorical draw only, as DA-AC), ``floor``
+(``SimplexFloorNoise``, eps 1 -> 0.05 over the first half of the steps), ``entropy``
+(``ent_coef`` 0.05 in the actor's objective) and ``floor+entropy``. Each seed trains through
+``saei.make("CartPole-v1")`` with ``OneHotReplayBuffer`` and ``continuous_preset``'s settings,
+then is evaluated greedily on the raw env (10 episodes). Results are kept per variant, seed
+and steps in ``--out`` (JSON), so a rerun trains only what is missing.
 
     python benchmarks/simplex_exploration.py --seeds 0 1 2 --steps 10000
 """
@@ -16,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -25,33 +22,24 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import saei  # noqa: E402
-from saei.integrations.sb3 import OneHotReplayBuffer, evaluate_on_task  # noqa: E402
-from saei.integrations.sb3_presets import continuous_preset  # noqa: E402
-from saei.integrations.sb3_simplex import SimplexFloorNoise, SimplexTD3Policy  # noqa: E402
+import saei
+from saei.integrations.sb3 import OneHotReplayBuffer, evaluate_on_task
+from saei.integrations.sb3_presets import continuous_preset
+from saei.integrations.sb3_simplex import SimplexFloorNoise, SimplexTD3Policy
 
 VARIANTS = ("none", "floor", "entropy", "floor+entropy")
 
 
 def train(variant: str, seed: int, steps: int) -> dict[str, Any]:
-    """Train one seed of ``variant``; greedy returns on the raw env and the wall time."""
+    """Train one seed of ``variant``; its greedy returns on the raw env and the wall time."""
     from stable_baselines3 import TD3
 
-    env = saei.make("CartPole-v1")
-    noise = (
-        SimplexFloorNoise(env.action_space, 1.0, 0.05, steps // 2) if "floor" in variant else None
-    )
-    ent_coef = 0.05 if "entropy" in variant else 0.0
-    t0 = time.perf_counter()
-    settings = continuous_preset(
-        seed=seed,
-        learning_starts=1000,
-        action_noise=noise,
-        replay_buffer_class=OneHotReplayBuffer,
-    )
-    settings["policy_kwargs"]["ent_coef"] = ent_coef
+    env, t0 = saei.make("CartPole-v1"), time.perf_counter()
+    floor = "floor" in variant
+    noise = SimplexFloorNoise(env.action_space, 1.0, 0.05, steps // 2) if floor else None
+    replay = {"replay_buffer_class": OneHotReplayBuffer}
+    settings = continuous_preset(seed=seed, learning_starts=1000, action_noise=noise, **replay)
+    settings["policy_kwargs"]["ent_coef"] = 0.05 if "entropy" in variant else 0.0
     model = TD3(SimplexTD3Policy, env, **settings).learn(steps)
     returns = evaluate_on_task(model, gym.make("CartPole-v1"), n_episodes=10, seed=10_000)
     return {"greedy": float(np.mean(returns)), "seconds": time.perf_counter() - t0}

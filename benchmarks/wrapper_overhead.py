@@ -1,14 +1,10 @@
 """Per-step cost of the surrogate wrapper, as ratios measured in one process.
 
-Prints, for each env, the median over interleaved repeats of (wrapped step
-time) / (raw step time), the raw env replaying the task actions the wrapper
-sampled (so both follow one trajectory); and the median time to validate,
-normalise and sample a (1024, 18) batch in the vector wrapper's sampler.
-
-Times are this process's CPU time by default (``--clock cpu``): on a shared
-machine, wall time also counts the moments other processes hold the core,
-which scatters the ratios without telling anything about the wrapper;
-``--clock wall`` measures elapsed time instead.
+For each env, the median over interleaved repeats of wrapped / raw step time, the raw env
+replaying the task actions the wrapper sampled (one trajectory for both), beside the ratio of
+two raw envs (what the timing cannot resolve); and the median time for the vector wrapper's
+sampler to validate, normalise and sample a (1024, 18) batch. ``--clock cpu`` (the default)
+times this process's CPU: on a shared machine wall time also counts other processes' turns.
 
     python benchmarks/wrapper_overhead.py [--repeats 15] [--steps 20000] [--clock cpu|wall]
 """
@@ -36,11 +32,7 @@ CLOCKS: dict[str, Clock] = {"cpu": time.process_time, "wall": time.perf_counter}
 def _time_steps(
     env: gym.Env[Any, Any], actions: list[Any], steps: int, clock: Clock
 ) -> tuple[float, list[Any]]:
-    """Seconds per step over ``steps`` steps from ``reset(seed=0)``, and the task actions.
-
-    Resets (unseeded) when an episode ends; returns the task action of every
-    step (``info["task_action"]`` for a surrogate env, the action itself else).
-    """
+    """Seconds per step from ``reset(seed=0)`` (unseeded resets after), and the task actions."""
     env.reset(seed=0)
     taken = []
     started = clock()
@@ -53,36 +45,27 @@ def _time_steps(
 
 
 def step_ratio(env_id: str, steps: int, repeats: int, clock: Clock) -> tuple[float, float, float]:
-    """Median raw step time, wrapped step time and their ratio (interleaved repeats).
-
-    The raw env replays the task actions the wrapper sampled: the wrapper leaves
-    the task env's random stream untouched, so both follow the same trajectory
-    and step times compare like for like (an Atari step's cost depends on the
-    game state).
-    """
+    """Median raw step time, wrapped step time and their ratio (interleaved repeats); the raw
+    env replays the wrapper's task actions, so both follow one trajectory (an Atari step's
+    cost depends on the game state)."""
     raw = gym.make(env_id)
     wrapped = saei.SurrogateProbabilityEnv(gym.make(env_id))
     n = wrapped.layout.size
     rng = np.random.default_rng(0)
     probs = [p.astype(np.float32) for p in rng.dirichlet(np.ones(n), size=steps)]
     _, tasks = _time_steps(wrapped, probs, steps, clock)  # the sequence both envs then follow
-    raw_times, wrapped_times = [], []
+    times = []
     for _ in range(repeats):
-        raw_seconds, raw_taken = _time_steps(raw, tasks, steps, clock)
-        wrapped_seconds, wrapped_taken = _time_steps(wrapped, probs, steps, clock)
+        r, raw_taken = _time_steps(raw, tasks, steps, clock)
+        w, wrapped_taken = _time_steps(wrapped, probs, steps, clock)
         assert raw_taken == wrapped_taken == tasks, "the two runs diverged"
-        raw_times.append(raw_seconds)
-        wrapped_times.append(wrapped_seconds)
-    ratios = [w / r for w, r in zip(wrapped_times, raw_times, strict=True)]
-    return statistics.median(raw_times), statistics.median(wrapped_times), statistics.median(ratios)
+        times.append((r, w, w / r))
+    raw_s, wrapped_s, ratio = (statistics.median(column) for column in zip(*times, strict=True))
+    return raw_s, wrapped_s, ratio
 
 
 def noise_floor(env_id: str, steps: int, repeats: int, clock: Clock) -> float:
-    """Median step-time ratio of two identical raw envs, timed the same way.
-
-    What the ratios above cannot resolve: a ratio within this distance of 1
-    is indistinguishable from no overhead.
-    """
+    """Median step-time ratio of two identical raw envs: the timing's resolution."""
     first, second = gym.make(env_id), gym.make(env_id)
     tasks = [first.action_space.sample() for _ in range(steps)]
     ratios = [
