@@ -1,10 +1,7 @@
 """What the training loop needs from an algorithm, for K seeds at once (K = 1 included).
 
-PSADPG and DQN differ only in :meth:`Agent.act`, :meth:`Agent.stored_action` (what the
-replay keeps), :meth:`Agent.learn` and :meth:`Agent.sync_target`. :meth:`Agent.learn` is
-the whole update as a function of the parameters, the optimiser state and the batch
-(:mod:`agents.descent`): eager, or one ``torch.compile`` graph. All an agent holds is per
-seed: the ensemble layers' slices, the optimiser state, the exploration generator.
+:meth:`Agent.learn` is the whole update as a function of the parameters, the optimiser
+state and the batch (:mod:`agents.descent`): eager, or one ``torch.compile`` graph.
 """
 
 from __future__ import annotations
@@ -36,8 +33,7 @@ def td_loss(q: torch.Tensor, target: torch.Tensor, huber: bool) -> torch.Tensor:
 class Agent:
     """Base class: seeds, devices, optimiser steps and per-seed state dicts.
 
-    Subclasses set ``algo`` and fill ``self.modules`` / ``self.optimizers`` (saved in
-    checkpoints by name) in :meth:`build`.
+    Subclasses set ``algo`` and fill ``modules`` / ``optimizers`` (checkpointed by name).
 
     Args:
         cfg: the algorithm's config (``cfg.seed`` is ignored: ``seeds`` rule).
@@ -48,9 +44,9 @@ class Agent:
         device: where the networks live.
 
     Example:
-        >>> from agents.config import make_config
+        >>> from agents.config import DQNConfig
         >>> from agents.dqn import DQN
-        >>> agent = DQN(make_config("dqn"), [3, 4], gym.spaces.Box(-1, 1, (4,)), 2)
+        >>> agent = DQN(DQNConfig(), [3, 4], gym.spaces.Box(-1, 1, (4,)), 2)
         >>> sorted(agent.state_dict(1)), agent.state_dict(1)["modules"]["q"]["fc.weight"].shape
         (['modules', 'optimizers', 'rng'], torch.Size([1, 4, 64]))
     """
@@ -171,7 +167,7 @@ class Agent:
             raise ValueError(f"expected {self.k} seed states, got {len(states)}")
         for name, m in self.modules.items():
             stacked = stack_seeds([s["modules"][name] for s in states])
-            m.load_state_dict({key: v.to(self.device) for key, v in stacked.items()})
+            m.load_state_dict(stacked)  # copied into the parameters, on their device
         if optimizers:
             for name, o in self.optimizers.items():
                 o.load_state_dict(stack_seeds([s["optimizers"][name] for s in states]))
@@ -191,8 +187,7 @@ def make_agent(
 
     Example:
         >>> from agents.config import make_config
-        >>> from agents.envs import make_task_env
-        >>> make_agent("dqn", make_config("dqn"), [0, 1], make_task_env("Acrobot-v1")).k
+        >>> make_agent("dqn", make_config("dqn"), [0, 1], gym.make("Acrobot-v1")).k
         2
     """
     space: Any = env.action_space  # Discrete: agents.envs.make_task_env refuses others

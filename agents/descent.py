@@ -1,10 +1,8 @@
-"""One optimiser step as a function of tensors, the same eager and inside ``torch.compile``.
+"""One optimiser step as a function of tensors, the same eager and in one compiled graph.
 
-:func:`descend` takes the gradient of a loss over a parameter dict with ``torch.func``
-(no ``.grad``, no autograd graph kept), clips it per seed and applies torch.optim's own
-functional ``adam`` / ``rmsprop`` to the parameters and ``optimizer.state``, so the
-``state_dict`` is what ``optimizer.step()`` would leave. Nothing here breaks a
-``torch.compile(fullgraph=True)`` graph.
+The gradient comes from ``torch.func`` (no ``.grad``), the step from torch.optim's own
+functional ``adam`` / ``rmsprop`` on ``optimizer.state``, so ``state_dict()`` is what
+``optimizer.step()`` would leave.
 """
 
 from __future__ import annotations
@@ -56,10 +54,9 @@ def prepare_state(optimizer: torch.optim.Optimizer) -> None:
 def optimizer_step(
     optimizer: torch.optim.Optimizer, params: list[torch.Tensor], grads: list[torch.Tensor]
 ) -> None:
-    """``optimizer``'s update (Adam or RMSprop, one param group) of ``params`` by ``grads``.
+    """``optimizer``'s update (Adam or RMSprop, one param group, :func:`prepare_state`'d).
 
-    Needs :func:`prepare_state`'s tensors. Inside ``torch.compile`` the fused Adam kernel
-    (which Dynamo does not trace) gives way to the unfused one, rounded differently.
+    Compiled, the fused Adam kernel (Dynamo does not trace it) gives way to the unfused one.
 
     Example:
         >>> p = torch.nn.Parameter(torch.zeros(2))
@@ -101,17 +98,15 @@ def descend(
 ) -> Any:
     """One ``step`` of ``module``'s trainable parameters on ``loss_fn``; returns its second output.
 
-    ``loss_fn(params)`` runs the module on ``params`` (``torch.func.functional_call``); only
-    those get a gradient, so other networks it runs through stay fixed. ``max_norm`` > 0
-    clips it per seed.
+    Only ``params`` (which ``loss_fn`` passes to ``functional_call``) get a gradient, so
+    other networks the loss runs through stay fixed. ``max_norm`` > 0 clips it per seed.
 
     Example:
-        >>> from torch.func import functional_call
         >>> net = torch.nn.Linear(2, 1)
         >>> opt = torch.optim.Adam(net.parameters(), lr=0.1)
         >>> prepare_state(opt)
         >>> def loss_fn(params):
-        ...     loss = (functional_call(net, params, (torch.ones(4, 2),)) - 10).pow(2).mean()
+        ...     loss = (torch.func.functional_call(net, params, torch.ones(4, 2)) - 9).pow(2).sum()
         ...     return loss, loss
         >>> first = descend(opt, net, loss_fn)
         >>> bool(descend(opt, net, loss_fn) < first)

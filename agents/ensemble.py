@@ -1,12 +1,9 @@
 """Layers with a leading seed axis: K independent networks held in one set of tensors.
 
-Slice ``k`` of every parameter ``(K, ...)`` is seed ``k``'s network, initialised from
-its own generator as if it were trained alone. Inputs are ``(K, B, ...)``: one batched
-matmul or grouped convolution runs all K, a loss summed over seeds gives each slice its
-own gradient, and elementwise optimisers keep the seeds independent. In a module's or
-optimiser's state dict every tensor of rank >= 1 has the seed axis first (0-d ones, such
-as Adam's step count, are shared); :func:`seed_slice` and :func:`stack_seeds` split and
-join them.
+Slice ``k`` of every parameter is seed ``k``'s network, initialised from its own generator
+as if trained alone; inputs are ``(K, B, ...)``. A loss summed over seeds gives each slice
+its own gradient, and elementwise optimisers keep the seeds independent. State-dict tensors
+of rank >= 1 have the seed axis first (0-d ones, such as Adam's step, are shared).
 """
 
 from __future__ import annotations
@@ -63,9 +60,7 @@ class EnsembleLinear(nn.Module):
 
 
 class EnsembleConv2d(nn.Module):
-    """K convolutions, initialised like ``nn.Conv2d``, as one grouped convolution.
-
-    Works on ``(B, K * C, H, W)``: seed k's channels are block k.
+    """K convolutions like ``nn.Conv2d`` as one grouped one, on ``(B, K * C, H, W)``.
 
     Example:
         >>> conv = EnsembleConv2d([torch_generator(s, 0) for s in (0, 1)], 4, 8, 3)
@@ -117,10 +112,7 @@ class EnsembleConvStack(nn.Module):
 def clip_grad_norm_per_seed(
     grads: Sequence[torch.Tensor], max_norm: float
 ) -> tuple[list[torch.Tensor], torch.Tensor]:
-    """Each seed's gradient clipped to norm ``max_norm``; also returns the norms before, ``(K,)``.
-
-    ``torch.nn.utils.clip_grad_norm_`` takes one norm over all the tensors; here each
-    seed's slice is one network.
+    """Each seed's gradient clipped to norm ``max_norm`` (``clip_grad_norm_`` per slice); the norms.
 
     Example:
         >>> grads = [torch.tensor([[3.0, 4.0, 0.0], [0.3, 0.4, 0.0]])]
