@@ -24,9 +24,8 @@ class DQN(Agent):
     Example:
         >>> import gymnasium as gym
         >>> from agents.config import DQNConfig
-        >>> env = gym.make("Acrobot-v1")
-        >>> agent = DQN(DQNConfig(), [0, 1, 2], env.observation_space, 3)
-        >>> agent.act(np.stack([env.reset(seed=s)[0] for s in range(3)]), eps=0.0).shape
+        >>> agent = DQN(DQNConfig(), [0, 1, 2], gym.spaces.Box(-1, 1, (6,)), 3)
+        >>> agent.act(np.zeros((3, 6), np.float32), eps=0.0).shape
         (3,)
     """
 
@@ -35,10 +34,8 @@ class DQN(Agent):
     cfg: DQNConfig
 
     def build(self) -> None:
-        cfg = self.cfg
-        self.q = QNetwork(
-            self.generators(0), self.obs_space, cfg.hidden, self.n_actions, cfg.dueling
-        )
+        cfg, n = self.cfg, self.n_actions
+        self.q = QNetwork(self.generators(0), self.obs_space, cfg.hidden, n, cfg.dueling)
         self.q.to(self.device)
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
         self.opt = self.make_optimizer(self.q)
@@ -50,8 +47,8 @@ class DQN(Agent):
 
         Example:
             >>> import gymnasium as gym
-            >>> from agents.config import make_config
-            >>> agent = DQN(make_config("dqn"), [0], gym.spaces.Box(-1, 1, (4,)), 2)
+            >>> from agents.config import DQNConfig
+            >>> agent = DQN(DQNConfig(), [0], gym.spaces.Box(-1, 1, (4,)), 2)
             >>> agent.greedy(torch.zeros(1, 5, 4)).shape
             (1, 5)
         """

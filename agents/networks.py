@@ -197,9 +197,6 @@ class ConcatCritic(_Torso):
         return q.squeeze(-1)
 
 
-Critic = ExpectedCritic | ConcatCritic
-
-
 class TwinCritic(nn.Module):
     """TD3's twin critics of one kind on one shared encoder, ``(2, K, B)``, initialised apart.
 
@@ -224,7 +221,7 @@ class TwinCritic(nn.Module):
 
 def make_critic(
     kind: str, gens: Generators, obs_space: Space, hidden: int, n_actions: int
-) -> Critic:
+) -> ExpectedCritic | ConcatCritic:
     """Build the critic named ``kind`` (:data:`agents.config.CRITICS`).
 
     Example:

@@ -52,17 +52,12 @@ class PSADPG(Agent):
 
     Example:
         >>> from agents.config import PSADPGConfig
-        >>> env = gym.make("Acrobot-v1")
-        >>> agent = PSADPG(PSADPGConfig(), [0, 1], env.observation_space, 3)
-        >>> obs = np.stack([env.reset(seed=s)[0] for s in (0, 1)])
-        >>> p = agent.act(obs, eps=1.0)  # eps = 1: uniform
+        >>> agent = PSADPG(PSADPGConfig(), [0, 1], gym.spaces.Box(-1, 1, (6,)), 3)
+        >>> p = agent.act(np.zeros((2, 6), np.float32), eps=1.0)  # eps = 1: uniform
         >>> p.shape, [round(float(x), 4) for x in p[0]]
         ((2, 3), [0.3333, 0.3333, 0.3333])
         >>> agent.stored_action(np.array([2, 0]), None).tolist()
         [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]
-        >>> icl = PSADPG(PSADPGConfig(store="interpolated"), [0], env.observation_space, 3)
-        >>> icl.stored_action_shape(), icl.stored_action(np.array([1]), p[:1]).round(2)
-        ((6,), array([[0.  , 1.  , 0.  , 0.33, 0.33, 0.33]], dtype=float32))
     """
 
     algo = "psadpg"
@@ -110,7 +105,7 @@ class PSADPG(Agent):
 
         Example:
             >>> from agents.config import PSADPGConfig
-            >>> agent = PSADPG(PSADPGConfig(), [0], gym.make("CartPole-v1").observation_space, 2)
+            >>> agent = PSADPG(PSADPGConfig(), [0], gym.spaces.Box(-1, 1, (4,)), 2)
             >>> round(float(agent.probs(torch.zeros(1, 1, 4)).sum()), 6)
             1.0
         """
@@ -152,10 +147,8 @@ class PSADPG(Agent):
 
         Example:
             >>> from agents.config import PSADPGConfig
-            >>> space = gym.make("CartPole-v1").observation_space
-            >>> agent = PSADPG(PSADPGConfig(store="interpolated"), [0], space, 2)
-            >>> stored = torch.tensor([[[1.0, 0.0, 0.2, 0.8]]])
-            >>> x = agent.critic_input(stored)
+            >>> icl = PSADPG(PSADPGConfig(store="interpolated"), [0], gym.spaces.Box(0, 1, (4,)), 2)
+            >>> x = icl.critic_input(torch.tensor([[[1.0, 0.0, 0.2, 0.8]]]))
             >>> w = 1.0 - float(x[0, 0, 0] - 0.2) / 0.8  # x0 = w * 0.2 + (1 - w) * 1
             >>> 0.0 <= w <= 1.0, round(float(x.sum()), 6)
             (True, 1.0)

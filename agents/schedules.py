@@ -26,10 +26,7 @@ class LinearSchedule:
 
 
 def epsilon_mix(probs, eps: float):  # type: ignore[no-untyped-def]
-    """Epsilon-greedy on the simplex, ``(1 - eps) * p + eps / n`` (NumPy or torch, last axis).
-
-    Sampling from the mixture is sampling from ``p`` with probability 1 - eps and
-    uniformly otherwise, so the env's hidden sampling step does the exploration.
+    """Epsilon-greedy on the simplex: ``(1 - eps) * p + eps / n`` (NumPy or torch, last axis).
 
     Example:
         >>> import numpy as np
