@@ -1,11 +1,8 @@
 """A short PSADPG vs DQN run on Amidar (the paper's Figure 4, at CPU scale), resumable.
 
-The paper trains for about 4000 episodes; on two shared CPU cores a Nature-DQN update
-costs tens of milliseconds, so this runs ``--steps`` env steps per algorithm (the Atari
-defaults of ``agents.config.atari_overrides``, epsilon annealed over the first half of the
-run, learning from step ``--learning-starts``), then a short greedy evaluation. Writes
-``OUT/results.md`` (env steps/s, the training mean return in true game scores, the
-evaluation) and ``OUT/amidar.png``.
+``--steps`` env steps per algorithm (``atari_overrides``, epsilon annealed over the first
+half), then a short greedy evaluation; ``OUT/results.md`` has the table, ``OUT/amidar.png``
+the curves.
 
     python benchmarks/amidar.py --steps 40000 --env ALE/Amidar-v5
 """

@@ -1,12 +1,10 @@
 """Why a learner falls short: its critic against Monte-Carlo returns, its gradient norms.
 
-For each ``saei-train psadpg`` or ``dqn`` run, plays ``--episodes`` held-out episodes (reset
-seeds from the run's evaluation seed + 50000) with the policy the critic values (PSADPG: a ~
-mu(s) through its surrogate env; DQN: greedy) and compares, on every visited state, the
-critic's value of that policy (PSADPG Q(s, mu(s)), twin critics the minimum; DQN max_a q)
-with the discounted return that followed (rewards clipped where training clipped them, plus
-the soft value's entropy terms: :func:`soft_returns`). PSADPG also gets the norms of the
-actor loss's gradient and of dQ/dp at mu(s) along the simplex, and mu(s)'s entropy.
+Plays held-out episodes of each ``psadpg`` or ``dqn`` run (seeds from its evaluation seed +
+50000) with the policy its critic values (PSADPG a ~ mu(s), DQN greedy), and compares the
+critic's value on every state (PSADPG Q(s, mu(s)), twin: the minimum; DQN max_a q) with the
+return that followed (:func:`soft_returns`). PSADPG adds the norms of the actor's gradient
+and of dQ/dp along the simplex, and mu(s)'s entropy.
 
     python benchmarks/critic_diagnosis.py \\
         runs/minatar/psadpg-exp-ent0.6/psadpg-MinAtar-Breakout-v1-seed*

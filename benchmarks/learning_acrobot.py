@@ -1,10 +1,8 @@
 """PSADPG vs DQN on Acrobot-v1 with the paper's settings (the paper's Figure 3), resumable.
 
-Each variant (``ALGO[:CRITIC]``) is one batched ``saei-train`` of its seeds (200000 steps
-each by default, epsilon annealed over the first 100000), then ``saei-eval`` with 100
-greedy episodes per seed (:mod:`benchmarks.runner`: re-running resumes or skips finished
-runs); ``--jobs N`` trains N variants at once. Writes ``OUT/results.md`` (a table of the
-runs at ``--steps``) and ``OUT/learning_acrobot.png`` (mean and min-max band over seeds).
+Each variant (``ALGO[:CRITIC]``) is one batched ``saei-train`` of its seeds, then 100 greedy
+``saei-eval`` episodes per seed; ``--jobs N`` trains N variants at once. ``OUT/results.md``
+has the table, ``OUT/learning_acrobot.png`` the curves.
 
     python benchmarks/learning_acrobot.py --seeds 0 1 2 3 4 \\
         --variants psadpg:concat dqn --out runs/learning_acrobot

@@ -1,13 +1,10 @@
 """MinAtar, five games: PSADPG vs DQN (the paper's Atari claims at CPU scale), resumable.
 
 A part is one learner of :data:`LEARNERS` on one game: ours, its seeds batched in one
-``saei-train`` (MinAtar's preset) then ``saei-eval`` of each run, greedy and sampled;
-SB3's, one seed trained and evaluated by ``benchmarks/minatar_sb3.py``. Every run goes to
-``--frames`` frames; re-running extends the same runs and skips finished parts. The plan
-line gives the parts left and their hours at the measured rates. ``--jobs N`` runs N parts
-at once, longest first, their output in ``OUT/logs/``. Then :mod:`benchmarks.minatar_report`
-reports the runs asked for: the table and the claims, the numbers in
-``OUT/results-<figure name>.json``, the curves in ``--figure`` (default ``OUT/minatar.png``).
+``saei-train`` then ``saei-eval`` greedy and sampled; SB3's, one seed by ``minatar_sb3.py``.
+Re-running extends the runs to ``--frames`` and skips finished parts; ``--jobs N`` runs N
+parts at once, longest first (logs in ``OUT/logs/``). Then :mod:`benchmarks.minatar_report`
+reports the runs asked for (numbers in ``OUT/results-<figure name>.json``).
 
     python benchmarks/learning_minatar.py --frames 500000 --jobs 2   # everything, 2 cores
     python benchmarks/learning_minatar.py --report-only --learners psadpg dqn \\
@@ -20,7 +17,7 @@ import argparse
 import dataclasses
 import shlex
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Literal
 
@@ -42,11 +39,10 @@ SB3_SCRIPT = Path(__file__).resolve().with_name("minatar_sb3.py")
 
 @dataclasses.dataclass(frozen=True)
 class Learner:
-    """A row per game of the table: ``saei-train ALGO`` (``"ours"``) or ``minatar_sb3.py
-    ALGO`` (``"sb3"``) with ``flags`` (ours: of a run's first invocation), seeds 0 to
-    ``seeds - 1``. ``seconds_per_100k``: wall seconds per 100000 frames of a part (ours: all
-    its seeds) with two parts on two cores (docs/minatar.md, "Budget"). The claims are
-    judged for the ``judged``; a ``probe`` runs only when named in ``--learners``."""
+    """``saei-train ALGO`` (``"ours"``) or ``minatar_sb3.py ALGO`` (``"sb3"``) with ``flags``
+    (ours: of a run's first invocation), seeds 0 to ``seeds - 1``; ``seconds_per_100k`` of a
+    part (ours: all its seeds), two parts on two cores (docs/minatar.md, "Budget"). The claims
+    are judged for the ``judged``; a ``probe`` runs only when named in ``--learners``."""
 
     label: str
     kind: Literal["ours", "sb3"]
@@ -129,11 +125,10 @@ class Part:
         seeds = f"{len(self.seeds)} seeds" if len(self.seeds) > 1 else f"seed {self.seeds[0]}"
         return f"{self.learner} {self.game} {seeds}"
 
-
-def run_dirs(out: Path, learner: str, game: str, seeds: Sequence[int]) -> list[Path]:
-    spec = LEARNERS[learner]
-    name = spec.algo if spec.kind == "ours" else learner  # ours: as saei-train names them
-    return [out / learner / run_name(name, env_id(game), s) for s in seeds]
+    def runs(self, out: Path) -> list[Path]:
+        spec = LEARNERS[self.learner]
+        name = spec.algo if spec.kind == "ours" else self.learner  # ours: as saei-train names
+        return [out / self.learner / run_name(name, env_id(self.game), s) for s in self.seeds]
 
 
 def plan(args: argparse.Namespace) -> list[Part]:
@@ -158,7 +153,7 @@ def commands(part: Part, args: argparse.Namespace) -> Iterator[list[str]]:
             spec.algo, game, part.seeds, out, args.frames, flags, options, *evals
         )
         return
-    (run,) = run_dirs(args.out, part.learner, part.game, part.seeds)
+    (run,) = part.runs(args.out)
     if runner.trained_steps(run) < args.frames or not all(
         runner.evaluated(run, mode, *evals[1:]) for mode in runner.MODES
     ):
@@ -169,11 +164,10 @@ def commands(part: Part, args: argparse.Namespace) -> Iterator[list[str]]:
 
 
 def remaining_seconds(part: Part, args: argparse.Namespace) -> float:
-    """Wall seconds to take ``part`` from its least advanced run to ``--frames``, at the
-    learner's rate scaled with the seeds in the part (an upper bound for batched seeds)."""
+    """Wall seconds to take ``part``'s least advanced run to ``--frames``, at the learner's rate
+    scaled with the part's seeds (an upper bound: batched seeds share the overhead)."""
     spec = LEARNERS[part.learner]
-    runs = run_dirs(args.out, part.learner, part.game, part.seeds)
-    left = max(args.frames - min(map(minatar_report.reached, runs)), 0)
+    left = max(args.frames - min(map(minatar_report.reached, part.runs(args.out))), 0)
     scale = 1 if spec.kind == "sb3" else len(part.seeds) / spec.seeds
     return float(left / 100_000 * spec.seconds_per_100k * scale)
 
@@ -216,8 +210,7 @@ def report(args: argparse.Namespace, timings: dict[str, float]) -> str:
     """The report (:mod:`minatar_report`) of the runs that the parts asked for have made."""
     runs: dict[str, dict[str, list[Path]]] = {game: {} for game in args.games}
     for part in plan(args):
-        dirs = run_dirs(args.out, part.learner, part.game, part.seeds)
-        if present := [d for d in dirs if minatar_report.reached(d)]:
+        if present := [d for d in part.runs(args.out) if minatar_report.reached(d)]:
             runs[part.game].setdefault(part.learner, []).extend(present)
     labels = {name: spec.label for name, spec in LEARNERS.items()}
     judged = [name for name, spec in LEARNERS.items() if spec.judged]
@@ -237,10 +230,9 @@ def main(argv: list[str] | None = None) -> None:
     timings: dict[str, float] = {}
     failed: list[str] = []
     if not args.report_only and todo:
+        parts_left = {p.name(): commands(p, args) for p in todo}
         logs = args.out / "logs" if args.jobs > 1 else None
-        timings, failed = runner.run_parts(
-            {p.name(): commands(p, args) for p in todo}, args.jobs, logs
-        )
+        timings, failed = runner.run_parts(parts_left, args.jobs, logs)
     if not args.no_report:
         print(report(args, timings))
     if failed:

@@ -1,16 +1,11 @@
 """One SB3 seed of the MinAtar benchmark, trained to ``--total-steps`` through SB3's checkpoints.
 
-``DQN`` trains on the raw env with our DQN's MinAtar settings (:func:`settings`: MinAtar's
-torso, centered RMSProp, replay, batch, target copies, no gradient clipping, MinAtar's
-epsilon by frames); TD3, SAC, ... through ``saei.SurrogateProbabilityEnv`` with
-``OneHotReplayBuffer`` and the same torso, optimiser, replay, batch, learning start and
-gamma, SB3's defaults otherwise. ``--policy MODULE:CLASS`` and ``--kwargs JSON`` make
-variants; ``--simplex-floor`` explores TD3 / DDPG with ``SimplexFloorNoise`` on MinAtar's
-epsilon schedule. ``CheckpointCallback(save_replay_buffer=True)`` keeps the newest model and
-replay; the next invocation loads them and learns on (a run stopped early loses the steps
-after its last checkpoint). ``metrics.csv`` gets a row per episode, ``summary.json`` the
-steps, ``eval_greedy.json`` / ``eval_sample.json`` the returns on the raw env as
-``saei-eval`` writes them (DQN samples epsilon-greedy at MinAtar's final 0.1).
+DQN trains on the raw env with our DQN's MinAtar settings (:func:`settings`); TD3, SAC, ...
+through ``saei.SurrogateProbabilityEnv`` with ``OneHotReplayBuffer``, the same torso,
+optimiser, replay, batch, learning start and gamma, SB3's defaults otherwise. The newest
+model and replay are kept (``CheckpointCallback(save_replay_buffer=True)``) and loaded by the
+next invocation; ``metrics.csv``, ``summary.json`` and ``eval_{greedy,sample}.json`` (on the
+raw env, DQN sampling at MinAtar's final epsilon 0.1) are as ``saei-train`` / ``saei-eval``'s.
 
     python benchmarks/minatar_sb3.py TD3 --env MinAtar/Breakout-v1 --seed 0 \\
         --out runs/minatar/sb3-td3/sb3-td3-MinAtar-Breakout-v1-seed0 --total-steps 100000
@@ -64,20 +59,9 @@ class MinAtarTorso(BaseFeaturesExtractor):
         return torch.relu(self.conv(x.float())).flatten(1)
 
 
-def with_variant(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
-    """``base`` constructor arguments updated by ``extra``, ``policy_kwargs`` merged key by key.
-
-    >>> with_variant({"gamma": 0.99, "policy_kwargs": {"net_arch": [128]}},
-    ...              {"gamma": 0.9, "policy_kwargs": {"ent_coef": 0.1}})
-    {'gamma': 0.9, 'policy_kwargs': {'net_arch': [128], 'ent_coef': 0.1}}
-    """
-    policy_kwargs = (base.get("policy_kwargs") or {}) | (extra.get("policy_kwargs") or {})
-    return base | extra | {"policy_kwargs": policy_kwargs}
-
-
 def epsilon_at(progress_remaining: float, frames: int) -> float:
     """MinAtar's epsilon at the frame SB3's ``progress_remaining`` stands for in ``learn()`` to
-    ``frames`` (SB3's DQN sets its epsilon from this schedule at every step).
+    ``frames`` (SB3's DQN sets its epsilon from it at every step, whatever the stage).
 
     >>> epsilon_at(1.0, 500_000), epsilon_at(0.5, 100_000), epsilon_at(0.0, 500_000)
     (1.0, 0.55, 0.1)
@@ -109,9 +93,8 @@ def _files(run: Path, step: int) -> tuple[Path, Path]:
 def saved_steps(run: Path) -> list[int]:
     """The steps at which ``run`` holds a model and a replay buffer, newest first."""
     names = [re.fullmatch(rf"{PREFIX}_(\d+)_steps\.zip", p.name) for p in run.glob("*.zip")]
-    return sorted(
-        (int(m[1]) for m in names if m and _files(run, int(m[1]))[1].is_file()), reverse=True
-    )
+    steps = [int(m[1]) for m in names if m and _files(run, int(m[1]))[1].is_file()]
+    return sorted(steps, reverse=True)
 
 
 def prune(run: Path) -> None:
@@ -130,8 +113,7 @@ class PrunedCheckpoints(CheckpointCallback):
 
 
 def resume(cls: Any, run: Path, env: gym.Env[Any, Any]) -> Any:
-    """The newest checkpoint in ``run`` with its replay buffer; ``None`` without one. A pair
-    that does not load (its save cut short by a kill) is removed and the one before tried."""
+    """The newest checkpoint in ``run`` that loads, with its replay (the others removed)."""
     for step in saved_steps(run):
         model_file, replay_file = _files(run, step)
         try:
@@ -146,13 +128,10 @@ def resume(cls: Any, run: Path, env: gym.Env[Any, Any]) -> Any:
 
 
 class EpisodeLog(BaseCallback):
-    """Appends a ``metrics.csv`` row at each episode's end, from the info SB3's ``Monitor`` adds.
-
-    Where the file's header has :data:`DIAGNOSTICS`, the row also gets the episode's mean
-    entropy (nats) of the probability vectors the surrogate env sampled from (its
-    exploration noise included: not PSADPG's ``policy_entropy`` of mu(s)) and the fraction
-    of its steps whose largest probability exceeds :data:`agents.psadpg.NEAR_GREEDY`.
-    """
+    """Appends a ``metrics.csv`` row per episode (from SB3's ``Monitor`` info); where the header
+    has :data:`DIAGNOSTICS`, with the episode's mean entropy (nats) of the vectors the env
+    sampled from (noise included, unlike PSADPG's ``policy_entropy`` of mu(s)) and the
+    fraction of its steps whose largest probability exceeds ``NEAR_GREEDY``."""
 
     def __init__(self, path: Path, episodes: int) -> None:
         super().__init__()
@@ -180,8 +159,8 @@ class EpisodeLog(BaseCallback):
 
 
 def keep_rows_to(path: Path, step: int, header: str = COLUMNS) -> int:
-    """Drop the rows of ``metrics.csv`` after ``step`` (trained again); how many are left.
-    A new file gets ``header``; an existing one keeps its own.
+    """Drop the rows of ``metrics.csv`` after ``step`` (trained again); how many are left. A new
+    file gets ``header``, an existing one keeps its own.
 
     >>> import tempfile
     >>> path = Path(tempfile.mkdtemp()) / "metrics.csv"
@@ -213,7 +192,9 @@ def train(args: argparse.Namespace) -> Any:
             o = minatar_overrides()
             schedule = o["eps_start"], o["eps_end"], o["eps_steps"]
             extra["action_noise"] = SimplexFloorNoise(env.action_space, *schedule)
-        model = cls(policy, env, **with_variant(settings(args.algo, args.seed), extra))
+        base = settings(args.algo, args.seed)  # a variant's policy_kwargs add to the torso's
+        extra["policy_kwargs"] = base["policy_kwargs"] | (extra.get("policy_kwargs") or {})
+        model = cls(policy, env, **(base | extra))
     if args.algo == "DQN":  # MinAtar's schedule by frames, whatever the stage
         model.exploration_schedule = functools.partial(epsilon_at, frames=args.total_steps)
     header = COLUMNS if args.algo == "DQN" else COLUMNS + DIAGNOSTICS

@@ -1,12 +1,9 @@
-"""Read MinAtar's published DQN curves off their image, at given frame counts.
+"""Read MinAtar's published DQN curves (``img/learning_curves.gif``) at given frame counts.
 
-MinAtar's README shows its learning curves only as ``img/learning_curves.gif``: five panels,
-the moving average of returns over 100 episodes against frames (0 to 5 million), 30 seeds.
-docs/minatar.md compares our DQN with them; this script reads them, repeatably. A panel's
-frame is found from its spines, its tick marks just outside them, and pixels map to values
-by a linear fit of the marks to their labels (:data:`PANELS`; no text is read). The value at
-a frame is the median height of the curve colour's pixels in the 3-pixel column there;
-``None`` where another curve covers it. The image, at the commit the docs cite::
+Each panel's frame is found from its spines, pixels map to values by a linear fit of the
+tick marks to their labels (:data:`PANELS`), and the value at a frame is the median height
+of the curve colour's pixels in the 3-pixel column there (``None`` where another curve
+covers it). The image, at the commit docs/minatar.md cites::
 
     curl -LO https://raw.githubusercontent.com/kenjyoung/MinAtar/4241f24685622cfb52f843cab9bbcf385a53484a/img/learning_curves.gif
     python benchmarks/published_minatar.py learning_curves.gif --frames 100000 300000 500000
@@ -17,7 +14,6 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,27 +22,19 @@ DQN_BLUE = (1, 115, 178)  # MinAtar's DQN colour (a palette entry, exact in the 
 #: Pixels within this RGB distance of a colour are that colour: the curve's anti-aliased edge
 #: (44, 116, 179) is in, the AC(0.8) green (2, 158, 115), 76 away, and the seed band are out.
 COLOUR_TOLERANCE = 50.0
-#: Pixels darker than this in every channel are spines or tick marks.
-DARK = 60
-#: The x tick labels of every panel, in frames.
-X_TICKS = tuple(m * 1_000_000 for m in range(6))
+DARK = 60  # pixels darker in every channel are spines or tick marks
+X_TICKS = tuple(m * 1_000_000 for m in range(6))  # of every panel, in frames
 
 
-class Panel(NamedTuple):
-    """``box``: ``(left, top, right, bottom)`` pixels holding one game's axes frame and tick
-    marks, and no other panel's frame; ``y_ticks``: its y tick labels, bottom to top."""
-
-    box: tuple[int, int, int, int]
-    y_ticks: tuple[float, ...]
-
-
-#: The panels of ``img/learning_curves.gif`` at commit 4241f24 (3038 x 1629 pixels).
-PANELS: dict[str, Panel] = {
-    "Seaquest": Panel((520, 120, 1400, 720), (0, 5, 10, 15, 20)),
-    "Breakout": Panel((1420, 120, 2300, 720), (0, 5, 10, 15)),
-    "Asterix": Panel((40, 900, 850, 1500), (0, 5, 10, 15, 20)),
-    "Freeway": Panel((1100, 900, 1950, 1500), (0, 10, 20, 30, 40, 50)),
-    "SpaceInvaders": Panel((2150, 900, 3030, 1500), (0, 50, 100, 150, 200)),
+#: The panels of ``img/learning_curves.gif`` at commit 4241f24 (3038 x 1629 pixels): a box
+#: ``(left, top, right, bottom)`` holding one axes frame and its tick marks, no other frame,
+#: and the y tick labels, bottom to top.
+PANELS: dict[str, tuple[tuple[int, int, int, int], tuple[float, ...]]] = {
+    "Seaquest": ((520, 120, 1400, 720), (0, 5, 10, 15, 20)),
+    "Breakout": ((1420, 120, 2300, 720), (0, 5, 10, 15)),
+    "Asterix": ((40, 900, 850, 1500), (0, 5, 10, 15, 20)),
+    "Freeway": ((1100, 900, 1950, 1500), (0, 10, 20, 30, 40, 50)),
+    "SpaceInvaders": ((2150, 900, 3030, 1500), (0, 50, 100, 150, 200)),
 }
 
 
@@ -122,11 +110,9 @@ def read_published(path: Path, frames: Sequence[int]) -> dict[str, list[float | 
         rgb = np.asarray(image.convert("RGB"))
     if rgb.shape[:2] != (1629, 3038):
         raise ValueError(f"{path} is {rgb.shape[1]}x{rgb.shape[0]}; PANELS are for 3038x1629")
-    out = {}
-    for game, panel in PANELS.items():
-        x0, y0, x1, y1 = panel.box
-        out[game] = read_curve(rgb[y0:y1, x0:x1], panel.y_ticks, frames)
-    return out
+    return {
+        g: read_curve(rgb[t:b, le:r], ticks, frames) for g, ((le, t, r, b), ticks) in PANELS.items()
+    }
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -138,11 +124,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     print("| game | " + " | ".join(f"DQN at {f / 1e6:g}M" for f in args.frames) + " |")
     print("|---|" + "---|" * len(args.frames))
     for game, values in table.items():
-        print(
-            f"| {game} | "
-            + " | ".join("hidden" if v is None else f"{v:.2f}" for v in values)
-            + " |"
-        )
+        cells = ("hidden" if v is None else f"{v:.2f}" for v in values)
+        print(f"| {game} | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":

@@ -1,10 +1,10 @@
-"""Benchmark parts: commands that resume where their runs stand, run ``jobs`` at a time.
+"""Benchmark parts, each commands that resume where its runs stand, run ``jobs`` at a time;
+and the tables the benchmarks' reports share.
 
-A part is a name and its commands, run in order: one ``saei-train ... --resume`` for a
-learner's seeds, or a script that resumes through SB3's own checkpoints, then the
-evaluations (:func:`part_commands`). Re-running a benchmark runs only what is missing. A
-Ctrl-C reaches every command (they share the terminal's process group); ``saei-train``
-saves its checkpoints on it. Also the tables the benchmarks' reports share.
+A part's commands run in order: one ``saei-train ... --resume`` for a learner's seeds (or a
+script that resumes through SB3's own checkpoints), then its evaluations. Re-running a
+benchmark runs only what is missing. A Ctrl-C reaches every command (they share the
+terminal's process group); ``saei-train`` saves its checkpoints on it.
 """
 
 from __future__ import annotations
@@ -62,13 +62,9 @@ def part_commands(
     episodes: int = 10,
     max_steps: int = MAX_EVAL_STEPS,
 ) -> Iterator[list[str]]:
-    """The commands that take the runs of ``seeds`` in ``out`` to ``steps``, then evaluate them.
-
-    One ``saei-train`` unless every run is there: ``--resume`` when every run has a
-    checkpoint, else a fresh start with the config ``flags`` (and ``--overwrite`` when a
-    run was killed before its first checkpoint); ``options`` go to every invocation. Then
-    ``saei-eval`` for each run and mode not :func:`evaluated`, checked once the command
-    before has run.
+    """The ``saei-train`` that takes the runs of ``seeds`` in ``out`` to ``steps`` (``--resume``
+    when all have a checkpoint, else a fresh start with the config ``flags``; ``options``
+    always), then ``saei-eval`` of each run and mode not :func:`evaluated` once it has run.
 
     Example:
         >>> argv = next(part_commands("dqn", "CartPole-v1", [0, 1], Path("x"), 9, ["--lr", "1"]))
@@ -93,17 +89,12 @@ def part_commands(
 
 def _run_part(name: str, commands: Iterable[Sequence[str]], logs: Path | None) -> float | None:
     """Run ``commands`` in order; the wall seconds, or ``None`` at the first that fails."""
-    start = time.perf_counter()
-    with (
-        open(logs / f"{name.replace(' ', '_')}.log", "a")
-        if logs
-        else contextlib.nullcontext() as out
-    ):
+    start, log = time.perf_counter(), logs / f"{name.replace(' ', '_')}.log" if logs else None
+    with open(log, "a") if log else contextlib.nullcontext() as out:
         for argv in commands:
             print(f"[{name}] $ {shlex.join(['python', *argv[1:]])}", flush=True)
-            if subprocess.run(
-                argv, stdout=out, stderr=subprocess.STDOUT if out else None
-            ).returncode:
+            merged = subprocess.STDOUT if out else None
+            if subprocess.run(argv, stdout=out, stderr=merged).returncode:
                 print(f"[failed] {name}", flush=True)
                 return None
     print(f"[done] {name}: {time.perf_counter() - start:.0f} s", flush=True)
@@ -113,16 +104,12 @@ def _run_part(name: str, commands: Iterable[Sequence[str]], logs: Path | None) -
 def run_parts(
     parts: Mapping[str, Iterable[Sequence[str]]], jobs: int = 1, logs: Path | None = None
 ) -> tuple[dict[str, float], list[str]]:
-    """Run each part's commands, ``jobs`` parts at a time, started in the order given.
+    """Run each part's commands, ``jobs`` parts at a time, in the order given; the wall seconds
+    of each part that ended well, and the names of those that failed at a command.
 
-    A part stops at its first failing command; with ``logs`` its output goes to
-    ``logs/NAME.log``. On Ctrl-C no further part starts, the running commands end
-    (interrupted too), then ``KeyboardInterrupt`` goes on. Parts run in worker threads
-    even with ``jobs=1``: in the main thread, ``subprocess.run`` kills its command 0.25 s
-    after a Ctrl-C, mid-save.
-
-    Returns:
-        The wall seconds of each part that ended well, and the names of those that failed.
+    With ``logs`` a part's output goes to ``logs/NAME.log``. On Ctrl-C no further part
+    starts, then ``KeyboardInterrupt`` goes on. Worker threads even with ``jobs=1``: in the
+    main thread, ``subprocess.run`` kills its command 0.25 s after a Ctrl-C, mid-save.
 
     Example:
         >>> ok, no = [sys.executable, "-c", "pass"], [sys.executable, "-c", "1/0"]

@@ -1,11 +1,9 @@
 """PSADPG (n-step) vs DQN on ``saei/ShortCorridor-v0`` (Sutton & Barto, Example 13.1).
 
-The corridor's states are aliased (one observation), so the best memoryless policy is
-stochastic: P(right) = 2 - sqrt(2), value -11.657; DQN can at best go right always, which
-with its epsilon 0.1 is P(right) = 0.95, value -44.2. Each variant and seed trains with
-constant epsilon 0.1 (resuming its run) and reports the P(right) of the policy itself
-(PSADPG: the actor's p; DQN: its greedy action), its exact value J(p), and the exact value
-of the behaviour policy with the exploration noise.
+The corridor's states are aliased, so the best memoryless policy is stochastic (P(right) =
+2 - sqrt(2), value -11.657); DQN's best, right always, is worth -44.2 at epsilon 0.1. Per
+variant and seed, with constant epsilon 0.1: the policy's own P(right) (PSADPG: the actor's
+p; DQN: its greedy action), its exact value J(p), and that of the behaviour policy.
 
     python benchmarks/short_corridor.py --steps 50000 100000 --seeds 0 1 2 3 4
 """
@@ -34,7 +32,7 @@ SLOW = 5e-6  # actor learning rate that lets p settle (see PSADPGConfig.actor_lr
 CORRIDOR = dict(
     env_id="saei/ShortCorridor-v0", eps_start=EPS, eps_end=EPS, eps_steps=0, checkpoint_every=0
 )
-SMALL = {"buffer_size": 2000, "batch_size": 128}
+SMALL: dict[str, object] = {"buffer_size": 2000, "batch_size": 128}
 TUNED = {**SMALL, "actor_lr": SLOW}
 MC = {**TUNED, "n_step": 1000}
 VARIANTS: dict[str, tuple[str, dict[str, object]]] = {

@@ -1,11 +1,9 @@
 """SB3 TD3 + SimplexTD3Policy on CartPole-v1: which exploration, measured over seeds.
 
-Variants: ``none`` (the env's categorical draw only, as DA-AC), ``floor``
-(``SimplexFloorNoise``, eps 1 -> 0.05 over the first half of the steps), ``entropy``
-(``ent_coef`` 0.05 in the actor's objective) and ``floor+entropy``. Each seed trains through
-``saei.make("CartPole-v1")`` with ``OneHotReplayBuffer`` and ``continuous_preset``'s settings,
-then is evaluated greedily on the raw env (10 episodes). Results are kept per variant, seed
-and steps in ``--out`` (JSON), so a rerun trains only what is missing.
+``none`` (the env's categorical draw only, as DA-AC), ``floor`` (``SimplexFloorNoise``, eps
+1 -> 0.05 over the first half), ``entropy`` (``ent_coef`` 0.05) and ``floor+entropy``, with
+``OneHotReplayBuffer`` and ``continuous_preset``; greedy returns on the raw env, kept per
+variant, seed and steps in ``--out`` so that a rerun trains only what is missing.
 
     python benchmarks/simplex_exploration.py --seeds 0 1 2 --steps 10000
 """

@@ -1,17 +1,12 @@
 """Stable-Baselines3's continuous learners on surrogate envs vs SB3's DQN on the raw env.
 
-TD3, SAC and DDPG, each with SB3's default replay and with ``OneHotReplayBuffer``, train on
-each task's surrogate env, SB3's DQN on the raw task, with one step budget; each run is
-evaluated greedily on the raw task (10 episodes, ``evaluate_on_task``). One table: final
-return over seeds and env steps/s, as a ratio to DQN's measured in this process.
-``--n-steps`` gives the continuous learners n-step returns. Settings: the continuous
-learners those of ``continuous_preset`` (DDPG adds Gaussian action noise 0.1); DQN RL
-Baselines3 Zoo's ``hyperparams/dqn.yml`` for CartPole-v1 and Acrobot-v1. Results:
+TD3, SAC and DDPG (SB3's replay, and ``+onehot``: ``OneHotReplayBuffer``) on each task's
+surrogate env with ``continuous_preset`` (DDPG: Gaussian noise 0.1; ``--n-steps`` returns),
+DQN on the raw task with RL Baselines3 Zoo's settings; each run evaluated greedily on the raw
+task. The table: final return over seeds, env steps/s and its ratio to DQN's. Results:
 docs/third_party.md.
 
-    python benchmarks/third_party.py                        # 3 seeds x 50k steps: hours on 2 cores
     python benchmarks/third_party.py --envs CartPole-v1 --seeds 0 --steps 50000
-    python benchmarks/third_party.py --envs Acrobot-v1 --n-steps 5  # 5-step returns
 """
 
 from __future__ import annotations

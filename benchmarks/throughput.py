@@ -1,15 +1,11 @@
 """Env steps/s while training: ours (DQN, PSADPG; 1 and K seeds batched) vs SB3's DQN.
 
-Acrobot-v1, the same settings for every learner: a 64-unit tanh MLP, batch 32, one update
-per env step from step 1000, replay 50000, a hard target update every 1000 steps, Adam lr
-5e-4, Huber loss and gradient-norm clipping at 10 for the DQNs (SB3's defaults), epsilon
-1.0 -> 0.02 over 100000 steps, CPU, one torch thread. All learners are measured in this one
-process, ``--repeats`` interleaved rounds, the median per learner; for K seeds the rate is
-K x steps / wall time. Each of ours runs once per ``--compile`` mode; its rate includes the
-compile (the first update's wall time, also reported with the rate after it). ``--atari``
-measures Amidar instead: the env alone with random actions, each learner acting only and
-training. ``--minatar``: MinAtar Breakout with its preset, K seeds batched, learning from
-step 500 (``--max-seeds`` applies to Acrobot only).
+Acrobot-v1, one setting for all (64 tanh units, batch 32, an update per step from step 1000,
+replay 50000, target copies every 1000, Adam 5e-4, Huber and clipping at 10 for the DQNs,
+epsilon 1 -> 0.02 over 100000 steps, one torch thread), ``--repeats`` interleaved rounds in
+this process, medians; ours once per ``--compile`` mode, with the compile time apart.
+``--atari``: Amidar, the env alone and each learner acting only and training. ``--minatar``:
+MinAtar Breakout, its preset, K seeds batched.
 
     python benchmarks/throughput.py --steps 10000 --repeats 3 --seeds 5 --max-seeds 20
 """
@@ -25,6 +21,7 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -72,27 +69,26 @@ def ours(algo: str, steps: int, seeds: list[int], compile: str = "none", **kw: o
             return out
 
         trainer.update = timed_update
-        t = time.perf_counter()
-        trainer.run()
-        n = len(seeds) * steps
-        return Rate(n / (time.perf_counter() - t), first[0] if first else 0.0, n)
+        return timed(len(seeds) * steps, trainer.run, first)
+
+
+def timed(steps: int, run: Callable[[], object], first: list[float] | None = None) -> Rate:
+    t = time.perf_counter()
+    run()
+    return Rate(steps / (time.perf_counter() - t), first[0] if first else 0.0, steps)
 
 
 #: One measurement: the round's index (the seed of a 1-seed run) -> its rate.
 Measure = Callable[[int], Rate]
 
 
-def timed(steps: int, run: Callable[[], object]) -> Rate:
-    t = time.perf_counter()
-    run()
-    return Rate(steps / (time.perf_counter() - t), steps=steps)
-
-
 def sb3_dqn(steps: int, seed: int) -> Rate:
     from stable_baselines3 import DQN
 
     net = {"net_arch": [64], "activation_fn": torch.nn.Tanh}
-    settings = dict(learning_rate=5e-4, buffer_size=50_000, learning_starts=1000, batch_size=32)
+    settings: dict[str, Any] = dict(
+        learning_rate=5e-4, buffer_size=50_000, learning_starts=1000, batch_size=32
+    )
     settings |= dict(tau=1.0, gamma=1.0, train_freq=1, gradient_steps=1, max_grad_norm=10.0)
     settings |= dict(target_update_interval=1000, exploration_fraction=min(1.0, 100_000 / steps))
     settings |= dict(exploration_initial_eps=1.0, exploration_final_eps=0.02)
@@ -197,8 +193,7 @@ def main() -> None:
     which = parser.add_mutually_exclusive_group()
     which.add_argument("--atari", action="store_true", help="measure Amidar instead")
     which.add_argument("--minatar", action="store_true", help="measure MinAtar Breakout instead")
-    modes = dict(nargs="+", choices=COMPILE_MODES, default=["none", "update"])
-    parser.add_argument("--compile", **modes, help="saei-train --compile modes, side by side")
+    parser.add_argument("--compile", nargs="+", choices=COMPILE_MODES, default=["none", "update"])
     args = parser.parse_args()
     torch.set_num_threads(1)
     amidar(args) if args.atari else minatar(args) if args.minatar else acrobot(args)

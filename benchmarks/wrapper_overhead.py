@@ -1,10 +1,8 @@
 """Per-step cost of the surrogate wrapper, as ratios measured in one process.
 
-For each env, the median over interleaved repeats of wrapped / raw step time, the raw env
-replaying the task actions the wrapper sampled (one trajectory for both), beside the ratio of
-two raw envs (what the timing cannot resolve); and the median time for the vector wrapper's
-sampler to validate, normalise and sample a (1024, 18) batch. ``--clock cpu`` (the default)
-times this process's CPU: on a shared machine wall time also counts other processes' turns.
+Per env, the median over interleaved repeats of wrapped / raw step time on one trajectory,
+beside that of two raw envs (the timing's resolution); and the vector sampler's time for a
+(1024, 18) batch. ``--clock cpu`` (default) times this process only, unlike wall time.
 
     python benchmarks/wrapper_overhead.py [--repeats 15] [--steps 20000] [--clock cpu|wall]
 """
@@ -14,6 +12,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+import timeit
 from collections.abc import Callable
 from typing import Any
 
@@ -80,13 +79,8 @@ def batch_sampling_time(batch: int, n: int, repeats: int, clock: Clock) -> float
     sampler = ActionSampler(ActionLayout.from_space(gym.spaces.Discrete(n)), SimplexNormalization())
     sampler.reseed(0)
     actions = np.random.default_rng(1).random((batch, n), dtype=np.float32)
-    times = []
-    for _ in range(repeats):
-        started = clock()
-        for _ in range(100):
-            sampler.draw_batch(actions)
-        times.append((clock() - started) / 100)
-    return statistics.median(times)
+    timer = timeit.Timer(lambda: sampler.draw_batch(actions), timer=clock)
+    return statistics.median(timer.repeat(repeats, number=100)) / 100
 
 
 def main() -> None:

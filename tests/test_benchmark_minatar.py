@@ -54,7 +54,7 @@ def test_the_estimate_counts_from_the_least_advanced_seed_scaled_by_the_seeds(tm
     part = bench.Part("dqn", "Breakout", (0, 1))  # 2 of the default 5 seeds
     per_100k = bench.LEARNERS["dqn"].seconds_per_100k * 2 / 5
     assert bench.remaining_seconds(part, args) == pytest.approx(5 * per_100k)
-    runs = bench.run_dirs(tmp_path, "dqn", "Breakout", [0, 1])
+    runs = part.runs(tmp_path)
     _run(runs[0], [300_000], [1.0])
     _run(runs[1], [150_000, 250_000], [1.0, 1.0], total_steps=200_000)  # past its last stage
     assert bench.remaining_seconds(part, args) == pytest.approx(2.5 * per_100k)
@@ -78,7 +78,7 @@ def test_a_part_resumes_its_runs_and_is_done_once_trained_and_evaluated_there(tm
     first = next(bench.commands(part, args))  # the evaluations come once it has trained
     assert first[first.index("--total-steps") + 1] == "1000" and "--checkpoint-every" in first
     assert first[-4:] == ["--store", "interpolated", "--compile", "none"]  # a fresh start
-    runs = bench.run_dirs(tmp_path, "psadpg-icl", "Freeway", [0, 1])
+    runs = part.runs(tmp_path)
     _run(runs[0], [10], [0.0])  # killed before its first checkpoint
     assert next(bench.commands(part, args))[-1] == "--overwrite"
     for run in runs:
@@ -122,7 +122,10 @@ def test_a_learner_variant_is_one_table_entry(tmp_path, monkeypatch):
 def test_jobs_below_one_is_refused(tmp_path, capsys):
     with pytest.raises(SystemExit) as stop:
         _args(tmp_path, "--jobs", "0")
-    assert stop.value.code == 2 and "argument --jobs: must be at least 1, got 0" in capsys.readouterr().err
+    assert (
+        stop.value.code == 2
+        and "argument --jobs: must be at least 1, got 0" in capsys.readouterr().err
+    )
     assert not tmp_path.joinpath("minatar.png").exists()
 
 
@@ -222,7 +225,7 @@ def test_the_benchmark_resumes_its_parts_and_skips_finished_ones(tmp_path, capsy
     out = capsys.readouterr().out
     assert "[plan] 2 of 2 parts left to 200 frames" in out
     assert "[done] dqn Breakout seed 0" in out and "[done] sb3-dqn Breakout seed 0" in out
-    ours, sb3 = (bench.run_dirs(tmp_path, lrn, "Breakout", [0])[0] for lrn in ("dqn", "sb3-dqn"))
+    ours, sb3 = (bench.Part(lrn, "Breakout", (0,)).runs(tmp_path)[0] for lrn in ("dqn", "sb3-dqn"))
     first = {run: (run / "metrics.csv").read_text() for run in (ours, sb3)}
     bench.main([*argv, "--frames", "300", "--no-report"])
     out = capsys.readouterr().out
