@@ -32,11 +32,9 @@ RMSPROP_CENTERED = True
 
 #: Seeds are NumPy's: integers in ``[0, SEED_BOUND)``.
 SEED_BOUND = 2**32
-#: The most ``torch_threads`` a config may ask for: fixed (not this machine's cores), so a
-#: config stays valid wherever it is resumed.
+#: The most ``torch_threads``: fixed (not this machine's cores), so a config resumes anywhere.
 MAX_TORCH_THREADS = 256
-#: A range ``(low, high, low_included)``: ``high`` (None: unbounded) is always included.
-Range = tuple[float, float | None, bool]
+Range = tuple[float, float | None, bool]  # low, high (None: unbounded; included), low included
 
 
 class ConfigError(ValueError):
@@ -135,6 +133,10 @@ class CommonConfig:
         """Raise ``ConfigError`` naming the first setting that is not finite or out of range.
 
         Example:
+            >>> PSADPGConfig(critic="linear").validate()
+            Traceback (most recent call last):
+            ...
+            agents.config.ConfigError: critic must be one of (...), got 'linear'
             >>> CommonConfig(batch_size=0).validate()
             Traceback (most recent call last):
             ...
@@ -224,14 +226,7 @@ class PSADPGConfig(CommonConfig):
         return alpha
 
     def validate(self) -> None:
-        """Check the common settings and ``ent_coef``.
-
-        Example:
-            >>> PSADPGConfig(critic="linear").validate()
-            Traceback (most recent call last):
-            ...
-            agents.config.ConfigError: critic must be one of (...), got 'linear'
-        """
+        """Check the common settings and ``ent_coef`` (see :meth:`CommonConfig.validate`)."""
         super().validate()
         self.alpha()
 

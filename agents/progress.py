@@ -50,11 +50,9 @@ def _take(sums: dict[str, float], n: int, names: Iterable[str]) -> dict[str, flo
 class LoopState:
     """Where a batch stands: the clock its seeds share and each seed's counters.
 
-    This invocation's clock starts when the state is made; :meth:`clock` reads it (at each
-    checkpoint) into ``wall``, the training time the records report (setup and the last
-    checkpoint's own writing excluded). ``history`` holds each seed's earlier invocations (its
-    checkpoint's ``segments``), ``settings`` this invocation's (device, compile, ...), and
-    ``wall_time`` the seconds of training before it.
+    ``history`` holds each seed's earlier invocations (its checkpoint's ``segments``),
+    ``settings`` this invocation's (device, compile, ...), ``wall_time`` the training seconds
+    before it. Its clock starts when the state is made; :meth:`clock` reads it into ``wall``.
 
     Example:
         >>> state = LoopState([SeedProgress()], [[]], {"device": "cpu"}, step=100, wall_time=2.0)
