@@ -1,19 +1,17 @@
 """Checkpoints: one file per seed, written atomically, loadable on any device.
 
-A checkpoint holds everything one seed's training needs to continue
-bit-for-bit: its config, its slice of the networks and optimiser state, its
-replay contents, every RNG, the env itself (pickled; Atari envs cannot be,
-see :mod:`agents.loop`), the current observation and the loop's counters
-(:class:`agents.progress.LoopState`), including the byte length of
-``metrics.csv`` when it was written.
+A checkpoint holds everything one seed's training needs to continue bit for
+bit: its config, its slice of the networks and optimiser state, its replay, every
+RNG, the env itself (pickled; Atari's cannot be), the current observation and
+the loop's counters (:meth:`agents.progress.LoopState.record`), with the byte
+length of ``metrics.csv`` when it was written.
 
-The seeds of a batch advance together: :func:`save_batch` first writes every
-seed's new checkpoint to ``checkpoint.pt.new`` (the old ``checkpoint.pt``
-untouched), then renames each over ``checkpoint.pt``. A complete set of new
-files is the commit point: :func:`load_batch` finishes the renames of a save
-that a crash interrupted after it, and discards the new files of one
-interrupted before it, so a crash at any moment leaves a batch that resumes,
-every seed at the same step.
+The seeds of a batch advance together: :func:`save_batch` writes every seed's
+new checkpoint to ``checkpoint.pt.new`` (the old ``checkpoint.pt`` untouched),
+then renames each over ``checkpoint.pt``. A complete set of new files is the
+commit point: :func:`load_batch` finishes the renames of a save that a crash
+interrupted after it and discards the new files of one interrupted before it,
+so a crash at any moment leaves a batch that resumes, every seed at one step.
 """
 
 from __future__ import annotations
@@ -26,7 +24,7 @@ import os
 import pickle
 import platform
 import sys
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -41,18 +39,17 @@ from agents.progress import LoopState
 from agents.replay import FrameReplayBuffer, NStepWriter, SeedReplay
 from agents.rundir import os_error_reason
 
+__all__ = ["CHECKPOINT", "CHECKPOINT_FORMAT", "PENDING", "CheckpointError", "atomic_write_bytes"]
+__all__ += ["load_batch", "load_checkpoint", "restore", "save_batch", "seed_checkpoint"]
+__all__ += ["versions", "write_run_file"]
+
 CHECKPOINT_FORMAT = "saei-agents-checkpoint-v2"
 #: A seed's checkpoint in its run directory, and its next one until the batch commits it.
 CHECKPOINT, PENDING = "checkpoint.pt", "checkpoint.pt.new"
 #: What every checkpoint must hold; anything missing means a damaged file.
 REQUIRED_KEYS = ("format", "algo", "config", "agent", "buffer", "writer", "env", "obs", "loop")
-#: versions(): module -> its distribution, beyond python, torch and numpy.
-VERSIONED_DISTRIBUTIONS = {
-    "gymnasium": "gymnasium",
-    "saei": "saei",
-    "ale_py": "ale-py",
-    "minatar": "minatar",
-}
+#: versions(): the modules beyond python, torch and numpy (distribution: ``_`` as ``-``).
+VERSIONED = ("gymnasium", "saei", "ale_py", "minatar")
 
 
 class CheckpointError(ValueError):
@@ -63,21 +60,26 @@ def versions() -> dict[str, str]:
     """Versions of the packages a result depends on (those installed).
 
     A module's own ``__version__`` where it is already imported (the code that
-    ran), else its installed distribution's. Nothing is imported here: importing
-    MinAtar alone takes seconds.
+    ran), else its installed distribution's; nothing is imported (MinAtar takes seconds).
 
     Example:
         >>> {"python", "torch", "numpy", "gymnasium"} <= set(versions())
         True
     """
     out = {"python": platform.python_version(), "torch": torch.__version__, "numpy": np.__version__}
-    for module, dist in VERSIONED_DISTRIBUTIONS.items():
+    for module in VERSIONED:
         version = getattr(sys.modules.get(module), "__version__", None)
-        try:
-            out[module] = str(version or importlib.metadata.version(dist))
-        except importlib.metadata.PackageNotFoundError:
-            continue
+        with contextlib.suppress(importlib.metadata.PackageNotFoundError):
+            out[module] = str(version or importlib.metadata.version(module.replace("_", "-")))
     return out
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -101,23 +103,23 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
     _fsync_dir(path.parent)
 
 
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
+def write_run_file(path: Path, data: bytes) -> None:
+    """:func:`atomic_write_bytes`, a failure to write being a one-line :class:`CheckpointError`.
+
+    Example:
+        >>> write_run_file(Path("/no/such/dir/summary.json"), b"{}")
+        Traceback (most recent call last):
+        ...
+        agents.checkpoint.CheckpointError: cannot write /no/such/dir/summary.json: no such file ...
+    """
     try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def encode(ckpt: dict[str, Any]) -> bytes:
-    """A checkpoint dict as the bytes :func:`load_checkpoint` reads back."""
-    buf = io.BytesIO()
-    torch.save({"format": CHECKPOINT_FORMAT, "versions": versions(), **ckpt}, buf)
-    return buf.getvalue()
+        atomic_write_bytes(path, data)
+    except OSError as exc:
+        raise CheckpointError(f"cannot write {path}: {os_error_reason(exc)}") from None
 
 
 def load_checkpoint(path: Path, algo: str | None = None) -> dict[str, Any]:
-    """Read and check a checkpoint (onto the CPU); ``algo`` (if given) must match.
+    """Read and check a checkpoint (onto the CPU), its config validated; ``algo`` must match.
 
     Raises:
         CheckpointError: missing, unreadable, not ours, damaged (a required key
@@ -131,8 +133,7 @@ def load_checkpoint(path: Path, algo: str | None = None) -> dict[str, Any]:
     """
     if not path.is_file():
         raise CheckpointError(f"no checkpoint at {path}")
-    try:
-        # Our own checkpoints hold NumPy arrays and a pickled env: trusted files only.
+    try:  # our own checkpoints hold NumPy arrays and a pickled env: trusted files only
         ckpt = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as exc:  # noqa: BLE001 - any failure to read means a bad file
         raise CheckpointError(
@@ -140,8 +141,7 @@ def load_checkpoint(path: Path, algo: str | None = None) -> dict[str, Any]:
         ) from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{path} is not a saei-agents checkpoint ({CHECKPOINT_FORMAT})")
-    missing = [key for key in REQUIRED_KEYS if key not in ckpt]
-    if missing:
+    if missing := [key for key in REQUIRED_KEYS if key not in ckpt]:
         raise CheckpointError(f"checkpoint {path} is damaged: no {', '.join(missing)}")
     if ckpt["algo"] not in REGISTRY:
         raise CheckpointError(f"checkpoint {path} names an unknown algorithm {ckpt['algo']!r}")
@@ -150,60 +150,20 @@ def load_checkpoint(path: Path, algo: str | None = None) -> dict[str, Any]:
             f"checkpoint {path} was written by {ckpt['algo']}, not {algo}; "
             f"resume it with 'saei-train {ckpt['algo']} --resume --out {path.parent}'"
         )
-    ckpt["config"] = config_from_checkpoint(ckpt, path)
-    return ckpt
-
-
-def config_from_checkpoint(ckpt: dict[str, Any], path: Path | str = "checkpoint") -> CommonConfig:
-    """The validated config a checkpoint was trained with.
-
-    Raises:
-        CheckpointError: unknown or missing settings, or values out of range.
-
-    Example:
-        >>> from agents.config import make_config
-        >>> saved = dataclasses.asdict(make_config("dqn", lr=0.01))
-        >>> config_from_checkpoint({"algo": "dqn", "config": saved}).lr
-        0.01
-        >>> config_from_checkpoint({"algo": "dqn", "config": {"lr": 0.01, "colour": 1}})
-        Traceback (most recent call last):
-        ...
-        agents.checkpoint.CheckpointError: checkpoint checkpoint has unknown settings: colour
-    """
-    cls = REGISTRY[ckpt["algo"]].config
-    saved = ckpt["config"]
-    if isinstance(saved, CommonConfig):
-        return saved
-    names = {f.name for f in dataclasses.fields(cls)}
+    cls, saved = REGISTRY[ckpt["algo"]].config, ckpt["config"]
     if not isinstance(saved, dict):
         raise CheckpointError(f"checkpoint {path} is damaged: config is not a mapping")
-    unknown, missing = sorted(set(saved) - names), sorted(names - set(saved))
-    if unknown:
+    names = {f.name for f in dataclasses.fields(cls)}
+    if unknown := sorted(set(saved) - names):
         raise CheckpointError(f"checkpoint {path} has unknown settings: {', '.join(unknown)}")
-    if missing:
+    if missing := sorted(names - set(saved)):
         raise CheckpointError(f"checkpoint {path} lacks settings: {', '.join(missing)}")
     try:
-        cfg = cls(**saved)
-        cfg.validate()
+        ckpt["config"] = cls(**saved)
+        ckpt["config"].validate()
     except (TypeError, ValueError) as exc:
         raise CheckpointError(f"checkpoint {path} has a bad config: {exc}") from None
-    return cfg
-
-
-def unpickle_env(ckpt: dict[str, Any], path: Path) -> Any:
-    """The env saved in a checkpoint, or ``None`` if none was saved.
-
-    Raises:
-        CheckpointError: the saved env cannot be unpickled.
-    """
-    if ckpt["env"] is None:
-        return None
-    try:
-        return pickle.loads(ckpt["env"])
-    except Exception as exc:  # noqa: BLE001 - any failure to unpickle means a damaged file
-        raise CheckpointError(
-            f"checkpoint {path} is damaged: its env cannot be restored ({type(exc).__name__})"
-        ) from None
+    return ckpt
 
 
 def seed_checkpoint(
@@ -215,20 +175,16 @@ def seed_checkpoint(
     env: Any,
     obs: np.ndarray,
     loop: dict[str, Any],
-) -> dict[str, Any]:
-    """Seed ``k``'s checkpoint (for :func:`encode`): ``cfg`` is its own config.
-
-    ``env`` is its training env, ``None`` where it cannot be saved (Atari);
-    ``loop`` its :meth:`LoopState.record`.
-    """
-    env_state = None
-    if env is not None:
-        try:
-            env_state = pickle.dumps(env)
-        except Exception:  # noqa: BLE001 - unpicklable env: resume starts a new episode
-            env_state = None
+) -> bytes:
+    """Seed ``k``'s checkpoint file: ``cfg`` its own config, ``env`` its env (``None``: unsaved)."""
+    try:
+        env_state = None if env is None else pickle.dumps(env)
+    except Exception:  # noqa: BLE001 - an env that does not pickle: resume starts a new episode
+        env_state = None
     writer = replay.writers[k]
-    return {
+    ckpt = {
+        "format": CHECKPOINT_FORMAT,
+        "versions": versions(),
         "algo": algo,
         "config": dataclasses.asdict(cfg),
         "agent": agent.state_dict(k),
@@ -238,17 +194,18 @@ def seed_checkpoint(
         "obs": np.array(obs),
         "loop": loop,
     }
+    buf = io.BytesIO()
+    torch.save(ckpt, buf)
+    return buf.getvalue()
 
 
 def save_batch(outs: Sequence[Path], blob: Callable[[int], bytes]) -> None:
-    """Save a checkpoint into each run directory of ``outs``, seed ``k``'s bytes ``blob(k)``.
+    """Save ``blob(k)`` as the checkpoint of run directory ``outs[k]``, all committing together.
 
-    They are made one at a time (so one is in memory at once) and all commit
-    together (see the module docstring).
+    Each is made once the one before it is written (one in memory at a time).
 
     Raises:
-        CheckpointError: one of the files cannot be written; the message names
-            it and the reason.
+        CheckpointError: a file cannot be written; the message names it and the reason.
     """
     try:
         for k, out in enumerate(outs):
@@ -262,7 +219,7 @@ def save_batch(outs: Sequence[Path], blob: Callable[[int], bytes]) -> None:
     _commit(outs)
 
 
-def _commit(outs: Iterable[Path]) -> None:
+def _commit(outs: Sequence[Path]) -> None:
     for out in outs:
         try:
             os.replace(out / PENDING, out / CHECKPOINT)
@@ -274,28 +231,15 @@ def _commit(outs: Iterable[Path]) -> None:
             ) from None
 
 
-def _discard(outs: Iterable[Path]) -> None:
+def _discard(outs: Sequence[Path]) -> None:
     for out in outs:
         for name in (PENDING, PENDING + ".tmp"):
             with contextlib.suppress(OSError):
                 (out / name).unlink(missing_ok=True)
 
 
-def _settle(outs: Sequence[Path]) -> None:
-    """Finish a :func:`save_batch` that a crash interrupted after its commit point, else undo it."""
-    pending = [out for out in outs if (out / PENDING).is_file()]
-    if not pending:
-        return
-    new = {load_checkpoint(out / PENDING)["loop"]["step"] for out in pending}
-    done = [load_checkpoint(out / CHECKPOINT)["loop"]["step"] for out in outs if out not in pending]
-    if len(new) == 1 and set(done) <= new:
-        _commit(pending)
-    else:
-        _discard(pending)
-
-
 def load_batch(outs: Sequence[Path], algo: str) -> list[dict[str, Any]]:
-    """The checkpoints of a batch's run directories (see :func:`load_checkpoint`), to resume.
+    """The checkpoints of a batch's run directories (:func:`load_checkpoint`), to resume.
 
     A save that a crash interrupted is first completed or undone (see the module docstring).
 
@@ -305,7 +249,12 @@ def load_batch(outs: Sequence[Path], algo: str) -> list[dict[str, Any]]:
             checkpoint records; or the seeds were trained apart, to different
             steps or with different settings.
     """
-    _settle(outs)
+    if pending := [out for out in outs if (out / PENDING).is_file()]:
+        new = {load_checkpoint(out / PENDING)["loop"]["step"] for out in pending}
+        done = {
+            load_checkpoint(out / CHECKPOINT)["loop"]["step"] for out in outs if out not in pending
+        }
+        (_commit if len(new) == 1 and done <= new else _discard)(pending)
     ckpts = [load_checkpoint(out / CHECKPOINT, algo) for out in outs]
     for out, ck in zip(outs, ckpts, strict=True):
         metrics = out / "metrics.csv"
@@ -313,8 +262,7 @@ def load_batch(outs: Sequence[Path], algo: str) -> list[dict[str, Any]]:
             raise CheckpointError(f"{metrics} is missing; cannot resume")
         if metrics.stat().st_size < ck["loop"]["metrics_bytes"]:
             raise CheckpointError(f"{metrics} is shorter than the checkpoint records")
-    steps = sorted({ck["loop"]["step"] for ck in ckpts})
-    if len(steps) > 1:
+    if len(steps := sorted({ck["loop"]["step"] for ck in ckpts})) > 1:
         raise CheckpointError(
             f"the checkpoints are at different steps {steps}; resume each on its own"
         )
@@ -345,9 +293,8 @@ def restore(
     """
     try:
         agent.load_state_dicts([ck["agent"] for ck in ckpts])
-        for k, ck in enumerate(ckpts):
-            replay.buffers[k].load_state_dict(ck["buffer"])
-            writer = replay.writers[k]
+        for ck, buffer, writer in zip(ckpts, replay.buffers, replay.writers, strict=True):
+            buffer.load_state_dict(ck["buffer"])
             if isinstance(writer, NStepWriter) and ck["writer"] is not None:
                 writer.load_state_dict(ck["writer"])
         state = LoopState.restored([ck["loop"] for ck in ckpts], settings)
@@ -355,7 +302,14 @@ def restore(
         raise CheckpointError(
             f"checkpoint {outs[0]} does not fit its own config: {exc!r}"
         ) from None
-    saved = [unpickle_env(ck, out) for ck, out in zip(ckpts, outs, strict=True)]
+    saved: list[Any] = []
+    for ck, out in zip(ckpts, outs, strict=True):
+        try:
+            saved.append(None if ck["env"] is None else pickle.loads(ck["env"]))
+        except Exception as exc:  # noqa: BLE001 - any failure to unpickle means a damaged file
+            raise CheckpointError(
+                f"checkpoint {out} is damaged: its env cannot be restored ({type(exc).__name__})"
+            ) from None
     if all(env is not None for env in saved):
         envs.close()
         return state, vectorize(saved), np.stack([ck["obs"] for ck in ckpts])
@@ -366,40 +320,3 @@ def restore(
             writer.pending.clear()
     obs, _ = envs.reset(seed=[s + 1_000_003 * (state.step + 1) for s in agent.seeds])
     return state, envs, obs
-
-
-def write_run_file(path: Path, data: bytes) -> None:
-    """:func:`atomic_write_bytes`, a failure to write being one line.
-
-    Raises:
-        CheckpointError: ``path`` cannot be written; the message names it and the reason.
-
-    Example:
-        >>> write_run_file(Path("/no/such/dir/summary.json"), b"{}")
-        Traceback (most recent call last):
-        ...
-        agents.checkpoint.CheckpointError: cannot write /no/such/dir/summary.json: no such file ...
-    """
-    try:
-        atomic_write_bytes(path, data)
-    except OSError as exc:
-        raise CheckpointError(f"cannot write {path}: {os_error_reason(exc)}") from None
-
-
-__all__ = [
-    "CHECKPOINT",
-    "CHECKPOINT_FORMAT",
-    "PENDING",
-    "CheckpointError",
-    "atomic_write_bytes",
-    "config_from_checkpoint",
-    "encode",
-    "load_batch",
-    "load_checkpoint",
-    "restore",
-    "save_batch",
-    "seed_checkpoint",
-    "unpickle_env",
-    "versions",
-    "write_run_file",
-]

@@ -1,19 +1,13 @@
 """The training loop shared by PSADPG and DQN: K seeds in lockstep, one process.
 
-Each seed has its own env (one sub-env of a ``SyncVectorEnv``, see
-:mod:`agents.envs`), replay buffer, exploration generator, networks and
-optimiser state (see :mod:`agents.ensemble`); they share only the clock, so
-every seed steps, updates and checkpoints at the same step counts. Seed s in
-a batch starts exactly as seed s trained alone (same initial parameters, env
-and sampling streams); the batched matmuls then agree with the single-seed
-ones to floating-point noise.
-
+Each seed has its own env (one sub-env of a ``SyncVectorEnv``), replay buffer,
+exploration generator, networks and optimiser state (see :mod:`agents.ensemble`);
+they share only the clock, so every seed steps, updates and checkpoints at the
+same step counts, and seed s in a batch starts exactly as seed s trained alone.
 Each seed writes an ordinary run directory (``metrics.csv``, ``summary.json``,
-``checkpoint.pt``; see :mod:`agents.metrics` and :mod:`agents.checkpoint`).
-Checkpoints are written every ``checkpoint_every`` steps, at the end and on
-SIGINT/SIGTERM, all seeds' together. Classic-control runs resume bit for bit;
-Atari emulators cannot be pickled, so a resumed Atari run starts fresh episodes
-(the unfinished ones are dropped) and trains to the same total steps.
+``checkpoint.pt``). Checkpoints are written every ``checkpoint_every`` steps, at
+the end and on SIGINT/SIGTERM. Classic-control runs resume bit for bit; Atari
+emulators cannot be pickled, so a resumed Atari run starts fresh episodes.
 """
 
 from __future__ import annotations
@@ -29,17 +23,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from agents import checkpoint
 from agents.base import Agent, make_agent
-from agents.checkpoint import (
-    CHECKPOINT,
-    encode,
-    load_batch,
-    restore,
-    save_batch,
-    seed_checkpoint,
-    versions,
-    write_run_file,
-)
 from agents.config import CommonConfig, ConfigError, check_seeds
 from agents.envs import is_atari, make_seed_envs, make_task_env, step_info
 from agents.metrics import MetricsLog
@@ -49,17 +34,18 @@ from agents.replay import FrameReplayBuffer, NStepWriter, ReplayBuffer, SeedRepl
 from agents.rundir import Mode, claim_run_dirs
 from agents.schedules import LinearSchedule
 
+__all__ = ["COMPILE_MODES", "DEVICES", "DeviceError", "Interrupted", "Trainer", "make_agent"]
+__all__ += ["make_replay", "resolve_compile", "resolve_device"]
+
 DEVICES = ("auto", "cpu", "cuda")
-#: What ``Trainer(compile=...)`` / ``saei-train --compile`` puts through ``torch.compile``
-#: (``auto``: see :func:`resolve_compile`).
+#: What ``saei-train --compile`` puts through ``torch.compile`` (``auto``: :func:`resolve_compile`).
 COMPILE_MODES = ("none", "optimizer", "update", "auto")
 #: ``auto`` compiles the update for runs of at least this many updates: past the
 #: break-even of its compile time measured in ``benchmarks/throughput.py``.
 AUTO_COMPILE_UPDATES = 20_000
 #: ``torch.compile`` settings of the one-graph update, by whether it runs on CUDA. The CPU
-#: graph's kernels are called from generated C++ rather than Python (``cpp_wrapper``):
-#: 2.7x faster per DQN update here, for a longer first compile. On CUDA the graph is
-#: replayed as a CUDA graph (``reduce-overhead``); untested here, no GPU was at hand.
+#: graph's kernels are called from generated C++ (``cpp_wrapper``): 2.7x faster per DQN
+#: update here, for a longer first compile. On CUDA it is replayed as a CUDA graph.
 GRAPH_OPTIONS: dict[bool, dict[str, Any]] = {
     False: {"options": {"cpp_wrapper": True}},
     True: {"mode": "reduce-overhead"},
@@ -74,12 +60,11 @@ class Interrupted(Exception):
     """Training stopped on a signal after saving the checkpoints."""
 
     def __init__(self, signum: int, step: int, paths: Sequence[Path]) -> None:
-        where = ", ".join(str(p) for p in paths)
+        where = ", ".join(map(str, paths))
         super().__init__(
             f"interrupted by signal {signum} at step {step}; checkpoint saved to {where}"
         )
-        self.signum = signum
-        self.step = step
+        self.signum, self.step = signum, step
 
 
 def resolve_device(name: str) -> torch.device:
@@ -103,59 +88,8 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
-def make_replay(agent: Agent, cfg: CommonConfig, device: torch.device | str = "cpu") -> SeedReplay:
-    """One replay buffer per seed of ``agent``: frame buffers for frame stacks, else uniform.
-
-    Example:
-        >>> from agents.config import make_config
-        >>> cfg = make_config("dqn", n_step=3)
-        >>> replay = make_replay(make_agent("dqn", cfg, [0], make_task_env("CartPole-v1")), cfg)
-        >>> type(replay.buffers[0]).__name__, replay.writers[0].n
-        ('ReplayBuffer', 3)
-    """
-    shape = tuple(agent.obs_space.shape or ())
-    action_shape = agent.stored_action_shape()
-    action_dtype = np.int64 if agent.algo == "dqn" else np.float32
-    frames = is_image_space(agent.obs_space) and agent.obs_space.dtype == np.uint8
-    # Float observations are kept as float32; others keep their own dtype
-    # (MinAtar's bool grids: 1 byte per cell; the encoder casts to float).
-    space_dtype = np.dtype(agent.obs_space.dtype or np.float32)
-    obs_dtype = np.dtype(np.float32) if space_dtype.kind == "f" else space_dtype
-    action_bytes = int(np.prod(action_shape)) * np.dtype(action_dtype).itemsize
-    per_transition = (
-        int(np.prod(shape[1:])) + action_bytes + 10  # frame once, flags
-        if frames
-        else 2 * obs_dtype.itemsize * int(np.prod(shape)) + action_bytes + 12  # obs, next, 3 floats
-    )
-    check_memory(
-        per_transition * cfg.buffer_size * agent.k,
-        f"{agent.k} replay buffer(s) of {cfg.buffer_size} transitions",
-    )
-    buffers: list[Any] = []
-    writers: list[Any] = []
-    for seed in agent.seeds:
-        if frames:
-            if cfg.n_step != 1:
-                raise ValueError("n_step > 1 is not supported with the Atari frame buffer")
-            frame = FrameReplayBuffer(
-                cfg.buffer_size, action_shape, cfg.gamma, shape[0], shape[1:], action_dtype, seed
-            )
-            buffers.append(frame)
-            writers.append(frame)
-        else:
-            buffer = ReplayBuffer(
-                cfg.buffer_size, shape, action_shape, cfg.gamma, obs_dtype, action_dtype, seed
-            )
-            buffers.append(buffer)
-            writers.append(NStepWriter(buffer, cfg.n_step, cfg.gamma) if cfg.n_step > 1 else buffer)
-    return SeedReplay(buffers, writers, cfg.batch_size, device)
-
-
 def check_memory(needed: int, what: str) -> None:
     """Refuse, before allocating, what cannot fit in the memory available now (``MemAvailable``).
-
-    Raises:
-        ConfigError: ``needed`` bytes exceed the available memory.
 
     Example:
         >>> check_memory(2**80, "a replay buffer")
@@ -167,22 +101,60 @@ def check_memory(needed: int, what: str) -> None:
         meminfo = Path("/proc/meminfo").read_text().splitlines()
     except OSError:  # not Linux: unknown, so nothing is refused
         meminfo = []
-    kib = [int(line.split()[1]) for line in meminfo if line.startswith("MemAvailable:")]
-    available = kib[0] * 1024 if kib else None
-    if available is not None and needed > available:
-        raise ConfigError(
-            f"{what} needs {needed / 1e9:.1f} GB; this machine has {available / 1e9:.1f} GB "
-            "available (lower --buffer-size or the number of seeds)"
-        )
+    for line in meminfo:
+        if line.startswith("MemAvailable:") and needed > (available := int(line.split()[1]) * 1024):
+            raise ConfigError(
+                f"{what} needs {needed / 1e9:.1f} GB; this machine has {available / 1e9:.1f} GB "
+                "available (lower --buffer-size or the number of seeds)"
+            )
+
+
+def make_replay(agent: Agent, cfg: CommonConfig, device: torch.device | str = "cpu") -> SeedReplay:
+    """One replay buffer per seed of ``agent``: frame buffers for frame stacks, else uniform.
+
+    Example:
+        >>> from agents.config import make_config
+        >>> cfg = make_config("dqn", n_step=3)
+        >>> replay = make_replay(make_agent("dqn", cfg, [0], make_task_env("CartPole-v1")), cfg)
+        >>> type(replay.buffers[0]).__name__, replay.writers[0].n
+        ('ReplayBuffer', 3)
+    """
+    shape, action_shape = tuple(agent.obs_space.shape or ()), agent.stored_action_shape()
+    action_dtype = np.dtype(np.int64 if agent.algo == "dqn" else np.float32)
+    frames = is_image_space(agent.obs_space) and agent.obs_space.dtype == np.uint8
+    # Float observations are kept as float32, others in their own dtype (MinAtar's bool: 1 byte).
+    obs_dtype = np.dtype(agent.obs_space.dtype or np.float32)
+    obs_dtype = np.dtype(np.float32) if obs_dtype.kind == "f" else obs_dtype
+    per_transition = int(np.prod(action_shape)) * action_dtype.itemsize + (
+        int(np.prod(shape[1:])) + 10  # the frame once, flags
+        if frames
+        else 2 * obs_dtype.itemsize * int(np.prod(shape)) + 12  # obs, next obs, 3 floats
+    )
+    n = f"{cfg.buffer_size} transitions"
+    check_memory(per_transition * cfg.buffer_size * agent.k, f"{agent.k} replay buffer(s) of {n}")
+    size, gamma = cfg.buffer_size, cfg.gamma
+    if frames:
+        if cfg.n_step != 1:
+            raise ValueError("n_step > 1 is not supported with the Atari frame buffer")
+        stacks = [
+            FrameReplayBuffer(size, action_shape, gamma, shape[0], shape[1:], action_dtype, seed)
+            for seed in agent.seeds
+        ]
+        return SeedReplay(stacks, stacks, cfg.batch_size, device)
+    buffers = [
+        ReplayBuffer(size, shape, action_shape, gamma, obs_dtype, action_dtype, seed)
+        for seed in agent.seeds
+    ]
+    writers = [NStepWriter(b, cfg.n_step, gamma) if cfg.n_step > 1 else b for b in buffers]
+    return SeedReplay(buffers, writers, cfg.batch_size, device)
 
 
 def compiled_update(agent: Agent, mode: str) -> Callable[[Any], dict[str, torch.Tensor]]:
     """``agent.update``, with what ``mode`` (:data:`COMPILE_MODES`) names through ``torch.compile``.
 
-    ``update``: the whole of :meth:`~agents.base.Agent.learn` (forward,
-    gradients, per-seed clipping, every optimiser step) as one graph
-    (``fullgraph=True``, :data:`GRAPH_OPTIONS`). ``optimizer``: the optimiser
-    steps alone. ``none``: eager, the same functions uncompiled.
+    ``update``: the whole of :meth:`~agents.base.Agent.learn` (forward, gradients,
+    per-seed clipping, every optimiser step) as one graph. ``optimizer``: the
+    optimiser steps alone. ``none``: eager.
 
     Example:
         >>> from agents.config import make_config
@@ -193,9 +165,8 @@ def compiled_update(agent: Agent, mode: str) -> Callable[[Any], dict[str, torch.
     if mode == "optimizer":
         agent.optimizer_step = torch.compile(agent.optimizer_step)
     if mode == "update":
-        graph = torch.compile(
-            agent.learn, fullgraph=True, **GRAPH_OPTIONS[agent.device.type == "cuda"]
-        )
+        options = GRAPH_OPTIONS[agent.device.type == "cuda"]
+        graph = torch.compile(agent.learn, fullgraph=True, **options)
         warm = [False]
 
         def learn(batch: Any, *inputs: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -230,23 +201,11 @@ def resolve_compile(mode: str, cfg: CommonConfig, step: int = 0) -> str:
     return "update" if updates >= AUTO_COMPILE_UPDATES else "none"
 
 
-def progress_bar(desc: str, total: int, initial: int) -> Any:
-    """A tqdm progress bar of training steps on stderr, refreshed at most once a second."""
-    from tqdm import tqdm  # type: ignore[import-untyped]
-
-    return tqdm(
-        desc=desc,
-        total=total,
-        initial=initial,
-        unit="step",
-        dynamic_ncols=True,
-        mininterval=1.0,
-        file=sys.stderr,
-    )
-
-
 class Trainer:
     """One training run of ``algo`` for one or several seeds (fresh or resumed).
+
+    The run directories are claimed (locked) before anything is built, and
+    released when :meth:`run` ends or building fails.
 
     Args:
         algo: a name of :data:`agents.config.REGISTRY`.
@@ -258,10 +217,8 @@ class Trainer:
         overwrite: replace the runs already in ``out_dirs`` (their own files
             only, removed once the env and agents are built).
         device: ``cpu``, ``cuda`` or ``auto``.
-        compile: what goes through ``torch.compile`` (:data:`COMPILE_MODES`):
-            ``none``, ``optimizer`` (the optimiser steps), ``update`` (the whole
-            update as one graph; see :func:`compiled_update`) or ``auto``
-            (``update`` for long runs, see :func:`resolve_compile`).
+        compile: what goes through ``torch.compile`` (:data:`COMPILE_MODES`, see
+            :func:`compiled_update` and :func:`resolve_compile`).
         tensorboard: a directory for TensorBoard logs (one sub-directory per seed).
         total_steps: on resume, a new ``total_steps``; ``None`` keeps the checkpoints' own.
 
@@ -287,93 +244,77 @@ class Trainer:
         tensorboard: str | Path | None = None,
         total_steps: int | None = None,
     ) -> None:
-        self.algo = algo
-        dirs = [out_dirs] if isinstance(out_dirs, str | Path) else list(out_dirs)
-        self.outs = [Path(d) for d in dirs]
-        self.progress = progress
-        self.device = resolve_device(device)
+        self.algo, self.progress, self.device = algo, progress, resolve_device(device)
+        self.outs = [
+            Path(d) for d in ([out_dirs] if isinstance(out_dirs, str | Path) else out_dirs)
+        ]
+        self.tensorboard = None if tensorboard is None else Path(tensorboard)
         if compile not in COMPILE_MODES:
             raise ConfigError(f"compile must be one of {COMPILE_MODES}, got {compile!r}")
-        self.compile = compile
-        self.tensorboard = None if tensorboard is None else Path(tensorboard)
         if resume and overwrite:
             raise ConfigError("resume and overwrite exclude each other")
         if not resume and cfg is None:
             raise ConfigError("a config is needed for a fresh run")
-        # Claimed (locked) before anything is built; released by run() or on failure here.
         mode: Mode = "resume" if resume else "overwrite" if overwrite else "fresh"
-        self.claims = claim_run_dirs(self.outs, mode, clear_now=False)
+        self.claims = claim_run_dirs(self.outs, mode)
         try:
-            self.ckpts = load_batch(self.outs, algo) if resume else None
-            self._build(cfg, seeds, total_steps)
+            self.ckpts = checkpoint.load_batch(self.outs, algo) if resume else None
+            if self.ckpts is not None:
+                cfg, seeds = self.ckpts[0]["config"], [ck["config"].seed for ck in self.ckpts]
+                if total_steps is not None:
+                    cfg = dataclasses.replace(cfg, total_steps=int(total_steps))
+            assert cfg is not None
+            self.cfg, self.seeds = cfg, [cfg.seed] if seeds is None else [int(s) for s in seeds]
+            if len(self.seeds) != len(self.outs):
+                raise ConfigError(f"{len(self.seeds)} seeds but {len(self.outs)} run directories")
+            check_seeds(self.seeds)
+            cfg.validate()
+            probe = make_task_env(cfg.env_id)
+            self.agent = make_agent(algo, cfg, self.seeds, probe, self.device)
+            probe.close()
+            wrap = self.agent.wrap_env
+            self.envs = make_seed_envs(cfg.env_id, len(self.seeds), wrap, cfg.clip_rewards)
+            self.replay = make_replay(self.agent, cfg, self.device)
+            step = 0 if self.ckpts is None else int(self.ckpts[0]["loop"]["step"])
+            self.compile = resolve_compile(compile, cfg, step)
+            self.update = compiled_update(self.agent, self.compile)
         except BaseException:
             self.claims.release()
             raise
         self.claims.clear()
         self._stop: int | None = None
 
-    def _build(
-        self, cfg: CommonConfig | None, seeds: Sequence[int] | None, total_steps: int | None
-    ) -> None:
-        if self.ckpts is not None:
-            cfg, seeds = self.ckpts[0]["config"], [ck["config"].seed for ck in self.ckpts]
-            if total_steps is not None:
-                cfg = dataclasses.replace(cfg, total_steps=int(total_steps))
-        assert cfg is not None
-        seeds = [cfg.seed] if seeds is None else [int(s) for s in seeds]
-        if len(seeds) != len(self.outs):
-            raise ConfigError(f"{len(seeds)} seeds but {len(self.outs)} run directories")
-        check_seeds(seeds)
-        cfg.validate()
-        self.cfg, self.seeds, self.atari = cfg, seeds, is_atari(cfg.env_id)
-        probe = make_task_env(cfg.env_id)
-        self.agent = make_agent(self.algo, cfg, self.seeds, probe, self.device)
-        probe.close()
-        self.envs = make_seed_envs(cfg.env_id, len(seeds), self.agent.wrap_env, cfg.clip_rewards)
-        self.replay = make_replay(self.agent, cfg, self.device)
-        step = 0 if self.ckpts is None else int(self.ckpts[0]["loop"]["step"])
-        self.compile = resolve_compile(self.compile, cfg, step)
-        self.update = compiled_update(self.agent, self.compile)
-
     def _start(self) -> tuple[LoopState, np.ndarray, list[MetricsLog]]:
         """Fresh start or restore: (state, obs, logs)."""
-        settings = {
-            "device": str(self.device),
-            "compile": self.compile,
-            "seeds_in_batch": len(self.seeds),
-        }
+        k = len(self.seeds)
+        settings = {"device": str(self.device), "compile": self.compile, "seeds_in_batch": k}
+        sizes: list[int | None] = [None] * k
         if self.ckpts is None:
             obs, _ = self.envs.reset(seed=list[int | None](self.seeds))
-            state = LoopState.fresh(len(self.seeds), settings)
-            sizes: list[int | None] = [None] * len(self.seeds)
+            state = LoopState.fresh(k, settings)
         else:
             parts = self.ckpts, self.outs, self.agent, self.replay, self.envs, settings
-            state, self.envs, obs = restore(*parts)
+            state, self.envs, obs = checkpoint.restore(*parts)
             sizes = [ck["loop"]["metrics_bytes"] for ck in self.ckpts]
-        tb = self.tensorboard
+        tb, stats = self.tensorboard, self.agent.episode_stats
         logs = [
-            MetricsLog(
-                out / "metrics.csv",
-                size,
-                None if tb is None else tb / out.name,
-                self.agent.episode_stats,
-            )
+            MetricsLog(out / "metrics.csv", size, None if tb is None else tb / out.name, stats)
             for out, size in zip(self.outs, sizes, strict=True)
         ]
         return state, obs, logs
 
     def _save(self, state: LoopState, obs: np.ndarray, logs: list[MetricsLog]) -> None:
         state.clock()  # the records' training time: this checkpoint's writing excluded
+        atari = is_atari(self.cfg.env_id)
 
         def blob(k: int) -> bytes:
-            cfg = dataclasses.replace(self.cfg, seed=self.seeds[k])
-            env = None if self.atari else self.envs.envs[k]
+            cfg, env = dataclasses.replace(self.cfg, seed=self.seeds[k]), self.envs.envs[k]
             loop = state.record(k, logs[k].sync())
-            return encode(
-                seed_checkpoint(self.algo, cfg, self.agent, self.replay, k, env, obs[k], loop)
+            return checkpoint.seed_checkpoint(
+                self.algo, cfg, self.agent, self.replay, k, None if atari else env, obs[k], loop
             )
 
-        save_batch(self.outs, blob)
+        checkpoint.save_batch(self.outs, blob)
 
     def _on_signal(self, signum: int, frame: Any) -> None:
         if self._stop is None:  # the first signal is the one reported
@@ -392,9 +333,21 @@ class Trainer:
         state, obs, logs = self._start()
         eps_schedule = LinearSchedule(cfg.eps_start, cfg.eps_end, cfg.eps_steps)
         handlers = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-        seeds = f"{len(self.seeds)} seeds" if len(self.seeds) > 1 else f"seed {self.seeds[0]}"
-        desc = f"{self.algo} {cfg.env_id} {seeds}"
-        pbar = progress_bar(desc, cfg.total_steps, state.step) if self.progress else None
+        pbar = None
+        if self.progress:
+            from tqdm import tqdm  # type: ignore[import-untyped]
+
+            seeds = f"{len(self.seeds)} seeds" if len(self.seeds) > 1 else f"seed {self.seeds[0]}"
+            desc, total = f"{self.algo} {cfg.env_id} {seeds}", cfg.total_steps
+            pbar = tqdm(
+                desc=desc,
+                total=total,
+                initial=state.step,
+                unit="step",
+                dynamic_ncols=True,
+                mininterval=1.0,
+                file=sys.stderr,
+            )
         try:
             while state.step < cfg.total_steps:
                 eps = eps_schedule(state.step)
@@ -433,7 +386,9 @@ class Trainer:
                 if step == cfg.total_steps or self._stop is not None or every and step % every == 0:
                     self._save(state, obs, logs)
                 if self._stop is not None and step < cfg.total_steps:
-                    raise Interrupted(self._stop, step, [o / CHECKPOINT for o in self.outs])
+                    raise Interrupted(
+                        self._stop, step, [o / checkpoint.CHECKPOINT for o in self.outs]
+                    )
             return [self._summary(k, state) for k in range(len(self.seeds))]
         finally:
             for s, h in handlers.items():
@@ -452,21 +407,9 @@ class Trainer:
             "seed": cfg.seed,
             **state.summary(k, cfg.total_steps),
             "config": dataclasses.asdict(cfg),
-            "versions": versions(),
+            "versions": checkpoint.versions(),
         }
-        text = json.dumps(summary, indent=2) + "\n"
-        write_run_file(self.outs[k] / "summary.json", text.encode())
+        checkpoint.write_run_file(
+            self.outs[k] / "summary.json", (json.dumps(summary, indent=2) + "\n").encode()
+        )
         return summary
-
-
-__all__ = [
-    "COMPILE_MODES",
-    "DEVICES",
-    "DeviceError",
-    "Interrupted",
-    "Trainer",
-    "make_agent",
-    "make_replay",
-    "resolve_compile",
-    "resolve_device",
-]
