@@ -104,12 +104,10 @@ def _run_part(name: str, commands: Iterable[Sequence[str]], logs: Path | None) -
 def run_parts(
     parts: Mapping[str, Iterable[Sequence[str]]], jobs: int = 1, logs: Path | None = None
 ) -> tuple[dict[str, float], list[str]]:
-    """Run each part's commands, ``jobs`` parts at a time, in the order given; the wall seconds
-    of each part that ended well, and the names of those that failed at a command.
-
-    With ``logs`` a part's output goes to ``logs/NAME.log``. On Ctrl-C no further part
-    starts, then ``KeyboardInterrupt`` goes on. Worker threads even with ``jobs=1``: in the
-    main thread, ``subprocess.run`` kills its command 0.25 s after a Ctrl-C, mid-save.
+    """Run each part's commands, ``jobs`` parts at a time (output in ``logs/NAME.log``); the wall
+    seconds of each part that ended well, and the names of those that failed. On Ctrl-C no
+    further part starts, then ``KeyboardInterrupt`` goes on. Threads even for ``jobs=1``: in
+    the main thread, ``subprocess.run`` kills its command 0.25 s after a Ctrl-C, mid-save.
 
     Example:
         >>> ok, no = [sys.executable, "-c", "pass"], [sys.executable, "-c", "1/0"]
