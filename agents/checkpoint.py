@@ -1,17 +1,11 @@
 """Checkpoints: one file per seed, written atomically, loadable on any device.
 
-A checkpoint holds everything one seed's training needs to continue bit for
-bit: its config, its slice of the networks and optimiser state, its replay, every
-RNG, the env itself (pickled; Atari's cannot be), the current observation and
-the loop's counters (:meth:`agents.progress.LoopState.record`), with the byte
-length of ``metrics.csv`` when it was written.
-
-The seeds of a batch advance together: :func:`save_batch` writes every seed's
-new checkpoint to ``checkpoint.pt.new`` (the old ``checkpoint.pt`` untouched),
-then renames each over ``checkpoint.pt``. A complete set of new files is the
-commit point: :func:`load_batch` finishes the renames of a save that a crash
-interrupted after it and discards the new files of one interrupted before it,
-so a crash at any moment leaves a batch that resumes, every seed at one step.
+A checkpoint holds all one seed needs to continue bit for bit: config, networks and
+optimiser state, replay, every RNG, the pickled env (not Atari's), the observation and
+the loop's counters, with the length of ``metrics.csv`` when it was written.
+:func:`save_batch` writes every seed's to ``checkpoint.pt.new``, then renames each over
+``checkpoint.pt``: a complete set of new files is the commit point, so :func:`load_batch`
+finishes a save that a crash interrupted after it and discards one interrupted before.
 """
 
 from __future__ import annotations
@@ -57,10 +51,7 @@ class CheckpointError(ValueError):
 
 
 def versions() -> dict[str, str]:
-    """Versions of the packages a result depends on (those installed).
-
-    A module's own ``__version__`` where it is already imported (the code that
-    ran), else its installed distribution's; nothing is imported (MinAtar takes seconds).
+    """Versions of the packages a result depends on: ``__version__`` if imported, else installed.
 
     Example:
         >>> {"python", "torch", "numpy", "gymnasium"} <= set(versions())
@@ -202,8 +193,6 @@ def seed_checkpoint(
 def save_batch(outs: Sequence[Path], blob: Callable[[int], bytes]) -> None:
     """Save ``blob(k)`` as the checkpoint of run directory ``outs[k]``, all committing together.
 
-    Each is made once the one before it is written (one in memory at a time).
-
     Raises:
         CheckpointError: a file cannot be written; the message names it and the reason.
     """
@@ -244,10 +233,8 @@ def load_batch(outs: Sequence[Path], algo: str) -> list[dict[str, Any]]:
     A save that a crash interrupted is first completed or undone (see the module docstring).
 
     Raises:
-        CheckpointError: a checkpoint is missing, damaged or from another
-            algorithm; a ``metrics.csv`` is missing or shorter than its
-            checkpoint records; or the seeds were trained apart, to different
-            steps or with different settings.
+        CheckpointError: a checkpoint or ``metrics.csv`` is missing or damaged, or the seeds
+            were trained apart (to different steps or with different settings).
     """
     if pending := [out for out in outs if (out / PENDING).is_file()]:
         new = {load_checkpoint(out / PENDING)["loop"]["step"] for out in pending}

@@ -1,13 +1,10 @@
 """The training loop shared by PSADPG and DQN: K seeds in lockstep, one process.
 
-Each seed has its own env (one sub-env of a ``SyncVectorEnv``), replay buffer,
-exploration generator, networks and optimiser state (see :mod:`agents.ensemble`);
-they share only the clock, so every seed steps, updates and checkpoints at the
-same step counts, and seed s in a batch starts exactly as seed s trained alone.
-Each seed writes an ordinary run directory (``metrics.csv``, ``summary.json``,
-``checkpoint.pt``). Checkpoints are written every ``checkpoint_every`` steps, at
-the end and on SIGINT/SIGTERM. Classic-control runs resume bit for bit; Atari
-emulators cannot be pickled, so a resumed Atari run starts fresh episodes.
+Each seed has its own env, replay, exploration generator, networks and optimiser state;
+they share only the clock, and seed s in a batch starts exactly as seed s trained alone.
+Each writes its own run directory, with checkpoints every ``checkpoint_every`` steps, at
+the end and on SIGINT/SIGTERM. Atari emulators do not pickle: a resumed Atari run starts
+new episodes.
 """
 
 from __future__ import annotations
@@ -152,9 +149,8 @@ def make_replay(agent: Agent, cfg: CommonConfig, device: torch.device | str = "c
 def compiled_update(agent: Agent, mode: str) -> Callable[[Any], dict[str, torch.Tensor]]:
     """``agent.update``, with what ``mode`` (:data:`COMPILE_MODES`) names through ``torch.compile``.
 
-    ``update``: the whole of :meth:`~agents.base.Agent.learn` (forward, gradients,
-    per-seed clipping, every optimiser step) as one graph. ``optimizer``: the
-    optimiser steps alone. ``none``: eager.
+    ``update``: all of :meth:`~agents.base.Agent.learn` as one graph; ``optimizer``: the
+    optimiser steps alone; ``none``: eager.
 
     Example:
         >>> from agents.config import make_config

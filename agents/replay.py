@@ -1,15 +1,9 @@
 """Replay buffers in NumPy: uniform, n-step, an Atari frame buffer, and one per seed.
 
-Each single-seed buffer samples from its own seeded generator into
-preallocated arrays; :class:`SeedReplay` keeps one buffer per seed (so each
-seed's replay and sampling stream are those of the seed trained alone) and
-stacks their samples into ``(K, B, ...)`` tensors on the training device.
-Replay lives in host memory, the plentiful kind; only a minibatch crosses to
-the device per update (from pinned memory on CUDA).
-
-The target of a sampled transition is ``reward + discount * (1 - terminated) * V(next_obs)``
-(``discount`` is gamma**k for a k-step return): a truncated episode end keeps its
-bootstrap, which the paper omits.
+:class:`SeedReplay` keeps one buffer per seed, each with its own seeded generator (the
+seed's replay and samples are those of the seed trained alone), in host memory: only a
+minibatch crosses to the device per update. The target of a transition is ``reward +
+discount * (1 - terminated) * V(next_obs)``: a truncation keeps its bootstrap.
 """
 
 from __future__ import annotations
@@ -98,10 +92,8 @@ class ReplayBuffer(_ArrayStore):
 
     Args:
         capacity: number of transitions kept (oldest overwritten first).
-        action_shape: shape of one stored action (``()`` for a DQN index,
-            ``(n,)`` for a PSADPG one-hot or probability vector).
+        action_shape: ``()`` for a DQN index, ``(n,)`` for a PSADPG vector.
         gamma: the default ``discount`` of :meth:`add` (a 1-step return).
-        seed: seeds the sampling generator.
 
     Example:
         >>> buf = ReplayBuffer(4, (2,), (), gamma=0.9, action_dtype=np.int64, seed=0)
@@ -216,22 +208,12 @@ class NStepWriter:
 class FrameReplayBuffer(_ArrayStore):
     """Atari replay that stores each 84x84 uint8 frame once.
 
-    A slot holds the newest frame of the observation a transition started from,
-    plus the action, reward, termination flag and the frame's position in its
-    episode (capped at ``stack - 1``). A stack is rebuilt from the slot and the
-    ``stack - 1`` before it; frames from before the episode start are replaced
-    by the episode's first frame, as Gymnasium's ``FrameStackObservation``
-    (padding ``"reset"``) does, so the rebuilt stacks equal the observations
-    exactly. The next observation of slot ``i`` is the stack at slot ``i + 1``.
-    At an episode end one extra slot stores the final frame (never sampled as a
-    transition), so truncated episodes can still bootstrap. About 7.1 KB per
-    transition.
-
-    Args:
-        capacity: number of slots.
-        n_actions_shape: shape of one stored action (``()`` for an index).
-        gamma: discount (1-step returns only).
-        stack: frames per observation.
+    A slot holds a transition's newest frame, action, reward, termination and the
+    frame's position in its episode; a stack is rebuilt from the slot and the
+    ``stack - 1`` before it, padded with the episode's first frame as Gymnasium's
+    ``FrameStackObservation`` does, so it equals the observation exactly. The next
+    observation of slot ``i`` is the stack at ``i + 1``; an episode's end stores its
+    final frame in an extra slot, so truncations bootstrap. About 7.1 KB per transition.
 
     Example:
         >>> buf = FrameReplayBuffer(100, (), gamma=0.99, stack=4, frame_shape=(2, 2),
@@ -361,11 +343,8 @@ class FrameReplayBuffer(_ArrayStore):
 class SeedReplay:
     """One replay buffer (and n-step writer) per seed, sampled into ``(K, B, ...)`` tensors.
 
-    Args:
-        buffers: one buffer per seed (all alike but for their seeds).
-        writers: what each seed's transitions are added through (the buffer
-            itself, or an :class:`NStepWriter` in front of it).
-        batch_size: minibatch size per seed.
+    ``writers``: what each seed's transitions are added through (its buffer, or an
+    :class:`NStepWriter` in front of it); ``batch_size`` is per seed.
 
     Example:
         >>> bufs = [ReplayBuffer(8, (2,), (), action_dtype=np.int64, seed=s) for s in (0, 1)]
@@ -409,10 +388,7 @@ class SeedReplay:
             writer.add(obs[k], action[k], r, next_obs[k], term, trunc)
 
     def sample(self) -> Batch:
-        """One minibatch per seed, stacked: every field ``(K, B, ...)`` on the device.
-
-        On the CPU the tensors are views of arrays the next call overwrites.
-        """
+        """One minibatch per seed: ``(K, B, ...)`` on the device (on CPU: overwritten next call)."""
         for k, buffer in enumerate(self.buffers):
             buffer.sample_into({name: array[k] for name, array in self._numpy.items()})
         if self.device.type == "cpu":
