@@ -17,6 +17,8 @@ from agents.config import REGISTRY, RMSPROP_ALPHA, RMSPROP_CENTERED, RMSPROP_EPS
 from agents.descent import LossFn, OptimizerStep, descend, optimizer_step, prepare_state
 from agents.ensemble import seed_slice, stack_seeds, torch_generator
 
+Device = torch.device | str
+
 
 def td_loss(q: torch.Tensor, target: torch.Tensor, huber: bool) -> torch.Tensor:
     """Per-seed mean TD loss ``(K,)`` of predictions ``q`` and targets, both ``(K, B)``.
@@ -64,7 +66,7 @@ class Agent:
         obs_space: gym.Space[Any],
         n_actions: int,
         action_start: int = 0,
-        device: torch.device | str = "cpu",
+        device: Device = "cpu",
     ) -> None:
         self.cfg = cfg
         self.seeds = [int(s) for s in seeds]
@@ -181,7 +183,7 @@ def make_agent(
     cfg: CommonConfig,
     seeds: Sequence[int],
     env: gym.Env[Any, Any],
-    device: torch.device | str = "cpu",
+    device: Device = "cpu",
 ) -> Agent:
     """The agents of ``algo`` (:data:`agents.config.REGISTRY`) for ``seeds`` on ``env``'s spaces.
 

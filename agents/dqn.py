@@ -43,15 +43,7 @@ class DQN(Agent):
         self.optimizers = {"q": self.opt}
 
     def greedy(self, obs: torch.Tensor) -> np.ndarray:
-        """argmax_a q(s, a) for observations ``(K, B, ...)``, shape ``(K, B)``.
-
-        Example:
-            >>> import gymnasium as gym
-            >>> from agents.config import DQNConfig
-            >>> agent = DQN(DQNConfig(), [0], gym.spaces.Box(-1, 1, (4,)), 2)
-            >>> agent.greedy(torch.zeros(1, 5, 4)).shape
-            (1, 5)
-        """
+        """argmax_a q(s, a) for observations ``(K, B, ...)``, shape ``(K, B)``."""
         with torch.no_grad():
             out: np.ndarray = self.q(obs).argmax(-1).cpu().numpy()
         return out

@@ -101,14 +101,7 @@ class PSADPG(Agent):
         return torch.exp(self.log_alpha["value"].detach())
 
     def probs(self, obs: torch.Tensor) -> torch.Tensor:
-        """mu(s) for observations ``(K, B, ...)``, shape ``(K, B, n)``.
-
-        Example:
-            >>> from agents.config import PSADPGConfig
-            >>> agent = PSADPG(PSADPGConfig(), [0], gym.spaces.Box(-1, 1, (4,)), 2)
-            >>> round(float(agent.probs(torch.zeros(1, 1, 4)).sum()), 6)
-            1.0
-        """
+        """mu(s) for observations ``(K, B, ...)``, shape ``(K, B, n)``, without gradients."""
         with torch.no_grad():
             p: torch.Tensor = self.actor(self.critic.encoder(obs))
         return p
