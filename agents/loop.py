@@ -200,21 +200,17 @@ def resolve_compile(mode: str, cfg: CommonConfig, step: int = 0) -> str:
 class Trainer:
     """One training run of ``algo`` for one or several seeds (fresh or resumed).
 
-    The run directories are claimed (locked) before anything is built, and
-    released when :meth:`run` ends or building fails.
+    The run directories are claimed (locked) before anything is built, and released when
+    :meth:`run` ends or building fails.
 
     Args:
         algo: a name of :data:`agents.config.REGISTRY`.
-        cfg: its config; ``cfg.seed`` is the seed when ``seeds`` is not given.
-            Ignored on resume (each checkpoint's config is used).
+        cfg: its config (``cfg.seed`` the default seed); on resume, the checkpoints' is used.
         out_dirs: one run directory per seed (a single path for one seed).
         seeds: the seeds, one per directory (default ``[cfg.seed]``).
         resume: continue from each ``out_dir/checkpoint.pt``.
-        overwrite: replace the runs already in ``out_dirs`` (their own files
-            only, removed once the env and agents are built).
-        device: ``cpu``, ``cuda`` or ``auto``.
-        compile: what goes through ``torch.compile`` (:data:`COMPILE_MODES`, see
-            :func:`compiled_update` and :func:`resolve_compile`).
+        overwrite: replace the runs in ``out_dirs`` (their own files, once the agents are built).
+        compile: what goes through ``torch.compile`` (:data:`COMPILE_MODES`).
         tensorboard: a directory for TensorBoard logs (one sub-directory per seed).
         total_steps: on resume, a new ``total_steps``; ``None`` keeps the checkpoints' own.
 
