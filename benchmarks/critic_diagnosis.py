@@ -113,17 +113,14 @@ def diagnose(run_dir: Path, episodes: int, max_steps: int) -> dict[str, Any]:
             "terminate lose their last 3 / (1 - gamma) steps, all with gamma = 1); "
             "raise --max-steps or --episodes"
         )
-    error = value[mask] - g[mask]
-    out: dict[str, Any] = {
-        "run": str(run_dir),
-        "states": int(mask.sum()),
-        "episode_returns": played.returns,
-        "episode_lengths": played.lengths,
-        "mean_q": float(value[mask].mean()),
-        "mean_mc_return": float(g[mask].mean()),
-        "bias": float(error.mean()),
+    q, mc = value[mask], g[mask]
+    error = q - mc
+    out = {"run": str(run_dir), "states": int(mask.sum()), "episode_returns": played.returns}
+    out |= {"episode_lengths": played.lengths, "mean_q": float(q.mean())}
+    out |= {"mean_mc_return": float(mc.mean()), "bias": float(error.mean())}
+    out |= {
         "rmse": float(np.sqrt((error**2).mean())),
-        "correlation": float(np.corrcoef(value[mask], g[mask])[0, 1]),
+        "correlation": float(np.corrcoef(q, mc)[0, 1]),
     }
     return out | gradients
 

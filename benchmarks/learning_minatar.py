@@ -63,6 +63,7 @@ def _screen(label: str, algo: str, flags: str) -> Learner:
 
 
 EXPECTED, AUTO = "--critic expected", "--ent-coef auto --target-entropy-ratio"
+AUTO_06 = f"{EXPECTED} {AUTO} 0.6"
 TD3_SIMPLEX = "--policy saei.integrations.sb3_simplex:SimplexTD3Policy --simplex-floor"
 LEARNERS = {
     "psadpg": Learner("PSADPG (one-hot)", "ours", "psadpg", (), 5, 1620, judged=True),
@@ -81,14 +82,10 @@ LEARNERS = {
     "psadpg-exp-ent0.3": _screen(
         "PSADPG expected + alpha auto (0.3 log n)", "psadpg", f"{EXPECTED} {AUTO} 0.3"
     ),
-    "psadpg-exp-ent0.6": _screen(
-        "PSADPG expected + alpha auto (0.6 log n)", "psadpg", f"{EXPECTED} {AUTO} 0.6"
-    ),
+    "psadpg-exp-ent0.6": _screen("PSADPG expected + alpha auto (0.6 log n)", "psadpg", AUTO_06),
     # Twin critics against the overestimation benchmarks/critic_diagnosis.py measured
     "psadpg-exp-ent0.6-twin": _screen(
-        "PSADPG expected + alpha auto (0.6 log n) + twin",
-        "psadpg",
-        f"{EXPECTED} {AUTO} 0.6 --twin-critics",
+        "PSADPG expected + alpha auto (0.6 log n) + twin", "psadpg", AUTO_06 + " --twin-critics"
     ),
     "psadpg-icl-ent": _screen(
         "PSADPG + ICL + alpha auto (0.89 log n)", "psadpg", "--store interpolated --ent-coef auto"

@@ -67,20 +67,14 @@ def summarise(runs: dict[str, list[Path]]) -> tuple[NDArray[np.float64], dict[st
     for learner, dirs in runs.items():
         curves = np.stack([running_mean_at(run, grid) for run in dirs])
         evals = [evaluations(run) for run in dirs]
-        rows[learner] = {
-            "budget": budget,
-            "seeds": len(dirs),
-            "final": curves[:, -1].tolist(),
-            "spread": float(np.std(curves[:, -1])),
-            "drop": [max_drop(c) for c in curves],
-            **{m: [e[m]["mean_return"] for e in evals if m in e] for m in MODES},
-            "eval_steps": sorted({e[m]["trained_steps"] for e in evals for m in e}),
-            "cut": {
-                m: [sum(e[m][k] for e in evals if m in e) for k in ("cut_episodes", "episodes")]
-                for m in MODES
-            },
-            "curves": curves,
-        }
+        final = curves[:, -1]
+        row: Row = {"budget": budget, "seeds": len(dirs), "final": final.tolist()}
+        row |= {"spread": float(np.std(final)), "drop": [max_drop(c) for c in curves]}
+        row |= {m: [e[m]["mean_return"] for e in evals if m in e] for m in MODES}
+        row["eval_steps"] = sorted({e[m]["trained_steps"] for e in evals for m in e})
+        counts = ("cut_episodes", "episodes")
+        cut = {m: [sum(e[m][k] for e in evals if m in e) for k in counts] for m in MODES}
+        rows[learner] = row | {"cut": cut, "curves": curves}
     return grid, rows
 
 
