@@ -1,5 +1,7 @@
 """benchmarks/critic_diagnosis.py: the critic against Monte-Carlo returns (issue 24's diagnosis)."""
 
+import doctest
+
 import numpy as np
 import pytest
 
@@ -86,3 +88,7 @@ def test_bad_flags_are_refused_before_any_episode(runs, capsys, flags, message):
 
 def test_a_missing_run_is_one_line(tmp_path, capsys):
     assert "no checkpoint at" in _refused(capsys, [str(tmp_path / "nothing")])
+
+
+def test_the_docstring_example_runs():
+    assert doctest.testmod(diagnosis).failed == 0

@@ -210,7 +210,8 @@ def test_the_report_reads_the_runs_at_their_equal_budget_and_judges_the_claims(t
 
 
 def test_the_benchmark_docstring_examples_hold():
-    for module in (bench, report, runner):
+    sb3 = pytest.importorskip("benchmarks.minatar_sb3")
+    for module in (bench, report, runner, sb3):
         assert doctest.testmod(module, optionflags=doctest.ELLIPSIS).failed == 0
 
 
