@@ -132,7 +132,7 @@ def make_replay(agent: Agent, cfg: CommonConfig, device: torch.device | str = "c
     size, gamma = cfg.buffer_size, cfg.gamma
     if frames:
         if cfg.n_step != 1:
-            raise ValueError("n_step > 1 is not supported with the Atari frame buffer")
+            raise ConfigError(f"n_step must be 1 with the Atari frame buffer, got {cfg.n_step}")
         stacks = [
             FrameReplayBuffer(size, action_shape, gamma, shape[0], shape[1:], action_dtype, seed)
             for seed in agent.seeds

@@ -172,7 +172,10 @@ def runs_report(
         summary = [read_json(run / "summary.json") for run in done]
         train = [s["final_mean_return_100"] for s in summary]
         greedy = [read_json(run / "eval_greedy.json")["mean_return"] for run in done]
-        per = "; ".join(f"{mean_std([t], 1)} / {g:.1f}" for t, g in zip(train, greedy, strict=True))
+        per = "; ".join(
+            f"{s['seed']}: {t:.1f} / {g:.1f}"
+            for s, t, g in zip(summary, train, greedy, strict=True)
+        )
         rows.append([variant, len(done), sum(s["episodes"] for s in summary), mean_std(train, 1)])
         rows[-1] += [mean_std(greedy, 1), per, f"{sum(s['env_steps_per_s'] for s in summary):.0f}"]
         rows[-1] += [f"{max(s['wall_time_s'] for s in summary):.0f} s"]

@@ -57,6 +57,16 @@ def test_atari_defaults_apply_unless_a_flag_sets_them():
     assert resolve_config("dqn", {}).hidden == 64
 
 
+def test_n_step_on_atari_is_one_line_and_builds_nothing(tmp_path, capsys):
+    from agents import train as train_cli
+
+    out = tmp_path / "runs"
+    argv = ["dqn", "--env", "ALE/Pong-v5", "--n-step", "3", "--out", str(out)]
+    assert train_cli.main(argv) == 2 and not out.exists()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == "saei-train: error: n_step must be 1 with the Atari frame buffer, got 3"
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("algo", ["psadpg", "dqn"])
 def test_atari_smoke_training(tmp_path, algo):
