@@ -8,6 +8,7 @@ import pytest
 
 pytest.importorskip("ale_py")
 
+from agents import train as train_cli  # noqa: E402
 from agents.config import atari_overrides, make_config  # noqa: E402
 from agents.envs import is_atari, make_task_env  # noqa: E402
 from agents.loop import Interrupted, Trainer  # noqa: E402
@@ -58,8 +59,6 @@ def test_atari_defaults_apply_unless_a_flag_sets_them():
 
 
 def test_n_step_on_atari_is_one_line_and_builds_nothing(tmp_path, capsys):
-    from agents import train as train_cli
-
     out = tmp_path / "runs"
     argv = ["dqn", "--env", "ALE/Pong-v5", "--n-step", "3", "--out", str(out)]
     assert train_cli.main(argv) == 2 and not out.exists()
