@@ -37,15 +37,19 @@ MAX_EVAL_STEPS = 27_000
 
 
 def default_seed(training_seed: int, episodes: int) -> int:
-    """The evaluation seed of a run trained with ``training_seed``: that seed + 10000, wrapped.
+    """The evaluation seed of a run trained with ``training_seed``: 10000 + that seed x episodes.
 
+    Each training seed gets its own block of ``episodes`` reset seeds, so the runs of neighbouring
+    seeds are scored on different episodes (with ``10000 + seed`` they shared all but one).
     Wrapped so that every episode's reset seed (``seed + k``) stays below ``2**32``.
 
     Example:
-        >>> default_seed(3, 100), default_seed(2**32 - 1, 2)
-        (10003, 10000)
+        >>> default_seed(0, 10), default_seed(1, 10), default_seed(3, 100)
+        (10000, 10010, 10300)
+        >>> default_seed(2**32 - 1, 2)
+        10000
     """
-    return (training_seed + 10_000) % (SEED_BOUND - episodes + 1)
+    return (10_000 + training_seed * episodes) % (SEED_BOUND - episodes + 1)
 
 
 def _checkpoint_path(run_dir: Path) -> Path:

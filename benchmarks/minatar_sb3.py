@@ -34,6 +34,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 import saei
 from agents.config import RMSPROP_ALPHA, RMSPROP_CENTERED, RMSPROP_EPS, minatar_overrides
 from agents.envs import make_task_env
+from agents.evaluate import default_seed
 from agents.psadpg import NEAR_GREEDY
 from agents.schedules import LinearSchedule
 from saei.evaluation import EpisodePolicy, run_episodes
@@ -234,8 +235,8 @@ def policy(model: Any, algo: str, mode: Sampling, seed: int) -> EpisodePolicy:
 
 
 def evaluate(model: Any, args: argparse.Namespace) -> None:
-    """``eval_greedy.json`` and ``eval_sample.json`` of the trained model, from seed + 10000."""
-    task, seed = make_task_env(args.env), args.seed + 10_000
+    """``eval_greedy.json`` and ``eval_sample.json`` of the trained model, seeded as saei-eval's."""
+    task, seed = make_task_env(args.env), default_seed(args.seed, args.eval_episodes)
     modes: tuple[Sampling, ...] = ("greedy", "sample")
     for mode in modes:
         act = policy(model, args.algo, mode, seed)

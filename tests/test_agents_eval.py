@@ -44,9 +44,15 @@ def test_episode_k_is_reset_with_seed_plus_k(finished_run):
 def test_the_default_seed_of_a_run_trained_near_2_32_stays_a_seed(finished_run, tmp_path):
     out = _changed(finished_run, tmp_path, lambda ck: ck["config"].update(seed=2**32 - 1))
     result = evaluate(out, episodes=2)
-    assert result["seed"] == 10_000  # (2**32 - 1 + 10000) wrapped below 2**32 - 1
+    assert result["seed"] == 10_000  # 10000 + (2**32 - 1) * 2, wrapped below 2**32 - 1
     assert len(result["returns"]) == 2
     assert evaluate(finished_run, episodes=2)["seed"] == 10_000  # trained with seed 0
+
+
+def test_runs_of_neighbouring_seeds_are_scored_on_different_episodes(finished_run, tmp_path):
+    other = _changed(finished_run, tmp_path, lambda ck: ck["config"].update(seed=1))
+    first, second = (evaluate(run, episodes=3)["seed"] for run in (finished_run, other))
+    assert set(range(first, first + 3)).isdisjoint(range(second, second + 3))
 
 
 def test_a_seed_whose_episodes_pass_2_32_is_refused(finished_run, capsys):
