@@ -57,7 +57,7 @@ class Learner:
 
 def _screen(label: str, algo: str, flags: str) -> Learner:
     """A learner of issue 24's screening: ``saei-train psadpg``, or SB3's ``TD3`` or ``SAC``."""
-    rate = {"psadpg": 1300, "TD3": 1000, "SAC": 1100}[algo]
+    rate = {"psadpg": 2400, "TD3": 1750, "SAC": 3600}[algo]  # measured in the screening
     kind: Literal["ours", "sb3"] = "ours" if algo == "psadpg" else "sb3"
     return Learner(label, kind, algo, tuple(shlex.split(flags)), 3, rate, SCREEN_GAMES, probe=True)
 
@@ -82,7 +82,12 @@ LEARNERS = {
     "psadpg-exp-ent0.3": _screen(
         "PSADPG expected + alpha auto (0.3 log n)", "psadpg", f"{EXPECTED} {AUTO} 0.3"
     ),
-    "psadpg-exp-ent0.6": _screen("PSADPG expected + alpha auto (0.6 log n)", "psadpg", AUTO_06),
+    # the screening's best, confirmed on every game (seeds 3 and 4: a part of their own)
+    "psadpg-exp-ent0.6": dataclasses.replace(
+        _screen("PSADPG expected + alpha auto (0.6 log n)", "psadpg", AUTO_06),
+        games=GAMES,
+        judged=True,
+    ),
     # Twin critics against the overestimation benchmarks/critic_diagnosis.py measured
     "psadpg-exp-ent0.6-twin": _screen(
         "PSADPG expected + alpha auto (0.6 log n) + twin", "psadpg", AUTO_06 + " --twin-critics"

@@ -65,6 +65,15 @@ def test_the_estimate_counts_from_the_least_advanced_seed_scaled_by_the_seeds(tm
     assert bench.remaining_seconds(part, _args(tmp_path, "--frames", "100000")) == 0.0
 
 
+def test_the_screening_winner_is_confirmed_on_every_game_with_its_extra_seeds_apart(tmp_path):
+    args = _args(tmp_path, "--learners", "psadpg-exp-ent0.6", "--seeds", "3", "4")
+    parts = bench.plan(args)
+    assert [p.game for p in parts] == list(bench.GAMES)
+    assert {p.seeds for p in parts} == {(3, 4)}  # beside the runs of seeds 0 to 2
+    screened = bench.plan(_args(tmp_path, "--learners", "psadpg-exp-twin"))
+    assert [p.game for p in screened] == list(bench.SCREEN_GAMES)
+
+
 def test_the_plan_line_counts_the_parts_left_and_bounds_the_wall_time():
     line = bench.plan_line([7200.0, 1800.0], 4, 500_000, 2)
     assert line.startswith("[plan] 2 of 4 parts left to 500000 frames: about 2.5 h of one core")
