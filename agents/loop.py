@@ -274,7 +274,11 @@ class Trainer:
             self.claims.release()
             raise
         self.claims.clear()
-        self._stop: int | None = None
+        # The signal handler is a C function, a dict's __setitem__ (signum -> frame, in the
+        # order they came): a Python one would run as a frame of its own inside the compiled
+        # update, where the skip_guard_eval_unsafe stance stops the run ("Recompilation
+        # triggered") instead of letting the handler run.
+        self._signals: dict[int, Any] = {}
 
     def _start(self) -> tuple[LoopState, np.ndarray, list[MetricsLog]]:
         """Fresh start or restore: (state, obs, logs)."""
@@ -308,10 +312,6 @@ class Trainer:
 
         checkpoint.save_batch(self.outs, blob)
 
-    def _on_signal(self, signum: int, frame: Any) -> None:
-        if self._stop is None:  # the first signal is the one reported
-            self._stop = signum
-
     def run(self) -> list[dict[str, Any]]:
         """Train every seed to ``total_steps``; returns one summary per seed (also on disk).
 
@@ -324,7 +324,8 @@ class Trainer:
         torch.set_num_threads(cfg.torch_threads)
         state, obs, logs = self._start()
         eps_schedule = LinearSchedule(cfg.eps_start, cfg.eps_end, cfg.eps_steps)
-        handlers = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        stops = (signal.SIGINT, signal.SIGTERM)
+        handlers = {s: signal.signal(s, self._signals.__setitem__) for s in stops}
         pbar = None
         if self.progress:
             from tqdm import tqdm  # type: ignore[import-untyped]
@@ -374,13 +375,11 @@ class Trainer:
                     agent.sync_target()
                 if pbar is not None:
                     pbar.update(1)
-                every = cfg.checkpoint_every
-                if step == cfg.total_steps or self._stop is not None or every and step % every == 0:
+                every, stop = cfg.checkpoint_every, next(iter(self._signals), None)  # the first
+                if step == cfg.total_steps or stop is not None or every and step % every == 0:
                     self._save(state, obs, logs)
-                if self._stop is not None and step < cfg.total_steps:
-                    raise Interrupted(
-                        self._stop, step, [o / checkpoint.CHECKPOINT for o in self.outs]
-                    )
+                if stop is not None and step < cfg.total_steps:
+                    raise Interrupted(stop, step, [o / checkpoint.CHECKPOINT for o in self.outs])
             return [self._summary(k, state) for k in range(len(self.seeds))]
         finally:
             for s, h in handlers.items():

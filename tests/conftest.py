@@ -1,4 +1,5 @@
-"""Shared pytest configuration: hypothesis profiles, one inductor cache per CPU capability.
+"""Shared pytest configuration: hypothesis profiles, one inductor cache per CPU capability,
+Python's Ctrl-C handler.
 
 ``ci`` (the default) keeps property tests fast; ``thorough`` runs many more
 examples: ``SAEI_HYPOTHESIS_PROFILE=thorough python -m pytest``.
@@ -6,6 +7,7 @@ examples: ``SAEI_HYPOTHESIS_PROFILE=thorough python -m pytest``.
 
 import getpass
 import os
+import signal
 import tempfile
 
 from hypothesis import HealthCheck, settings
@@ -23,3 +25,9 @@ if capability := os.environ.get("ATEN_CPU_CAPABILITY"):
         "TORCHINDUCTOR_CACHE_DIR",
         os.path.join(tempfile.gettempdir(), f"torchinductor_{getpass.getuser()}_{capability}"),
     )
+
+# A shell that starts the tests in the background without job control (``pytest &`` in a
+# script) makes them ignore SIGINT, and Python then keeps it ignored; the tests of Ctrl-C
+# handling send themselves one and need Python's own handler.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)

@@ -1,6 +1,7 @@
 """Atari: preprocessing, the frame buffer on real frames, a short smoke training."""
 
 import json
+import signal
 
 import gymnasium as gym
 import numpy as np
@@ -78,7 +79,7 @@ def test_atari_smoke_training(tmp_path, algo):
     def interrupting_update(batch):
         calls["n"] += 1
         if calls["n"] == 20:
-            trainer._stop = 2
+            signal.raise_signal(signal.SIGINT)
         return update(batch)
 
     trainer.update = interrupting_update

@@ -86,7 +86,7 @@ def test_interrupted_and_resumed_run_matches_the_uninterrupted_one(reference, tm
     def interrupting_update(batch):
         calls["n"] += 1
         if calls["n"] == 737:  # mid-episode, between checkpoints
-            trainer._stop = signal.SIGINT
+            signal.raise_signal(signal.SIGINT)
         return update(batch)
 
     trainer.update = interrupting_update

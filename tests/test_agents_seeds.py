@@ -2,7 +2,11 @@
 
 import csv
 import json
+import os
 import signal
+import sys
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -69,8 +73,8 @@ def test_an_interrupted_batch_resumes_bit_for_bit(tmp_path, algo):
     def interrupting_update(batch):
         calls["n"] += 1
         if calls["n"] == 537:  # between checkpoints
-            trainer._on_signal(signal.SIGINT, None)
-            trainer._on_signal(signal.SIGTERM, None)  # a second signal: the first is reported
+            signal.raise_signal(signal.SIGINT)
+            signal.raise_signal(signal.SIGTERM)  # a second signal: the first is reported
         return update(batch)
 
     trainer.update = interrupting_update
@@ -165,6 +169,47 @@ def test_tensorboard_logs_cleanrl_names(tmp_path):
     tags = set(events.Tags()["scalars"])
     assert {"charts/episodic_return", "charts/episodic_length", "charts/epsilon"} <= tags
     assert {"losses/td_loss", "losses/actor_loss"} <= tags
+
+
+@pytest.mark.slow
+def test_signals_during_the_compiled_update_stop_the_run_with_its_checkpoint(tmp_path):
+    """A storm of SIGTERMs while the one graph runs 1000 times: each may land inside it."""
+    cfg = make_config("dqn", **{**FAST, "total_steps": 100_000, "learning_starts": 100})
+    out = tmp_path / "run"
+    trainer = Trainer("dqn", cfg, out, progress=False, compile="update")
+    update, updates, storm, done = trainer.update, [0], threading.Event(), threading.Event()
+
+    def update_in_a_storm(batch):
+        updates[0] += 1
+        if updates[0] == 3:  # past the first call, which compiles
+            storm.set()
+            for _ in range(1000):
+                update(batch)
+        return update(batch)
+
+    def send_signals():
+        storm.wait()
+        while not done.is_set():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.0002)
+
+    trainer.update = update_in_a_storm
+    late = {}  # the signals that come after the run gave SIGTERM back
+    previous = signal.signal(signal.SIGTERM, late.__setitem__)
+    sender, switch = threading.Thread(target=send_signals), sys.getswitchinterval()
+    sys.setswitchinterval(1e-5)  # the sender gets the GIL, and sends, between many more bytecodes
+    sender.start()
+    try:
+        with pytest.raises(Interrupted) as info:
+            trainer.run()
+    finally:
+        storm.set()
+        done.set()
+        sender.join()
+        sys.setswitchinterval(switch)
+        signal.signal(signal.SIGTERM, previous)
+    assert info.value.signum == signal.SIGTERM
+    assert load_checkpoint(out / "checkpoint.pt")["loop"]["step"] == info.value.step
 
 
 @pytest.mark.parametrize("mode", ["update", "optimizer"])
