@@ -2,7 +2,9 @@
 
 import doctest
 import json
+import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -249,10 +251,29 @@ def test_the_benchmark_resumes_its_parts_and_skips_finished_ones(tmp_path, capsy
         "rl_model_300_steps.zip",
         "rl_model_replay_buffer_300_steps.pkl",
     ]
-    bench.main([*argv, "--frames", "300"])
-    out = capsys.readouterr().out
-    assert "[plan] 0 of 2 parts left to 300 frames" in out and "$ python" not in out
-    assert "| Breakout | SB3 DQN | 1 | 300 |" in out
+    for _ in range(2):  # the second time without the checkpoints, as in a fresh clone
+        bench.main([*argv, "--frames", "300"])
+        out = capsys.readouterr().out
+        assert "[plan] 0 of 2 parts left to 300 frames" in out and "$ python" not in out
+        assert "| Breakout | SB3 DQN | 1 | 300 |" in out and "| Breakout | DQN | 1 | 300 |" in out
+        for path in [*ours.glob("checkpoint.pt"), *sb3.glob("rl_model*")]:
+            path.unlink()
+
+
+def test_git_keeps_what_the_report_reads_of_the_benchmark_runs_and_not_their_checkpoints():
+    root = Path(__file__).resolve().parents[1]
+    if not (root / ".git").exists():
+        pytest.skip("not a git checkout")
+    run = "runs/minatar/sb3-td3/sb3-td3-MinAtar-Breakout-v1-seed0/"
+    kept = [run + name for name in ("metrics.csv", "summary.json", "eval_greedy.json")]
+    kept.append(run + "eval_sample.json")
+    dropped = [run + name for name in ("checkpoint.pt", ".saei.lock", "learning_curve.png")]
+    dropped += [run + "rl_model_10_steps.zip", run + "rl_model_replay_buffer_10_steps.pkl"]
+    dropped += ["runs/minatar/logs/dqn Breakout.log", "runs/acrobot/metrics.csv"]
+    argv = ["git", "check-ignore", "--no-index", "--stdin"]
+    paths = "\n".join(kept + dropped)
+    check = subprocess.run(argv, cwd=root, input=paths, capture_output=True, text=True)
+    assert check.stdout.splitlines() == dropped
 
 
 @pytest.mark.slow
