@@ -60,7 +60,7 @@ class DQN(Agent):
 
     def stored_action(self, task_actions: np.ndarray, probs: np.ndarray | None) -> np.ndarray:
         """The action indices."""
-        return task_actions - self.action_start
+        return np.asarray(task_actions - self.action_start)
 
     def learn(self, batch: Batch, *inputs: torch.Tensor) -> dict[str, torch.Tensor]:
         """One TD step: y = r + gamma**k (1 - terminated) max_a q'(s', a) (or Double-DQN)."""

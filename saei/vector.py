@@ -69,7 +69,7 @@ class _SurrogateVectorEnv(VectorActionWrapper):
         seed = python_seed(seed)
         # Read first: SyncVectorEnv pops it from the options.
         reset_mask = None if options is None else options.get("reset_mask")
-        obs, infos = self.env.reset(seed=seed, options=options)  # type: ignore[arg-type]
+        obs, infos = self.env.reset(seed=seed, options=options)  # type: ignore[arg-type, unused-ignore]
         seeds = [s for s in seed if s is not None] if isinstance(seed, Sequence) else seed
         if seeds is not None and seeds != []:
             self.sampler.reseed(seeds)

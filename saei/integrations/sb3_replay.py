@@ -376,7 +376,8 @@ class OneHotReplayBuffer(_OneHotRelabelling):
             dones.reshape(-1, 1),
             self._normalize_reward(self.rewards[batch_inds, envs].reshape(-1, 1), env),
         )
-        return ReplayBufferSamples(*tuple(map(self.to_torch, data)))
+        # SB3's own line: its _normalize_obs is typed as returning dict observations too
+        return ReplayBufferSamples(*map(self.to_torch, data))  # type: ignore[arg-type, unused-ignore]
 
 
 class OneHotNStepReplayBuffer(_OneHotRelabelling, NStepReplayBuffer):
