@@ -265,8 +265,10 @@ def test_git_keeps_what_the_report_reads_of_the_benchmark_runs_and_not_their_che
     if not (root / ".git").exists():
         pytest.skip("not a git checkout")
     run = "runs/minatar/sb3-td3/sb3-td3-MinAtar-Breakout-v1-seed0/"
-    kept = [run + name for name in ("metrics.csv", "summary.json", "eval_greedy.json")]
-    kept.append(run + "eval_sample.json")
+    kept = [
+        run + name
+        for name in ("metrics.csv", "summary.json", "eval_greedy.json", "eval_sample.json")
+    ]
     dropped = [run + name for name in ("checkpoint.pt", ".saei.lock", "learning_curve.png")]
     dropped += [run + "rl_model_10_steps.zip", run + "rl_model_replay_buffer_10_steps.pkl"]
     dropped += ["runs/minatar/logs/dqn Breakout.log", "runs/acrobot/metrics.csv"]
