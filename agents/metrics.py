@@ -28,7 +28,8 @@ TENSORBOARD_TAGS = {"loss": "losses/td_loss", "actor_loss": "losses/actor_loss"}
 
 
 def _fmt(x: float | None) -> str:
-    return "" if x is None else repr(float(x))
+    """A diagnostic to 6 significant digits (a 500000-frame run has some 10000 rows)."""
+    return "" if x is None else format(float(x), ".6g")
 
 
 class MetricsLog:
@@ -89,8 +90,8 @@ class MetricsLog:
     ) -> None:
         """Append the row of an episode that ended at ``step``; ``extras`` of ``extra_fields``."""
         self._append(
-            (step, episode, repr(ret), length, repr(mean100), repr(epsilon))
-            + (_fmt(loss), _fmt(actor_loss))
+            (step, episode, repr(ret), length, repr(mean100))
+            + (_fmt(epsilon), _fmt(loss), _fmt(actor_loss))
             + tuple(_fmt(x) for x in extras)
         )
         if self._tb is not None:

@@ -39,6 +39,14 @@ def test_many_seeds_fit_in_a_small_fd_limit(tmp_path):
         assert curve.steps.tolist() == [10.0, 20.0] and curve.returns.tolist() == [k, k]
 
 
+def test_returns_stay_exact_and_the_diagnostics_keep_six_digits(tmp_path):
+    """The report reads returns exactly; epsilon, losses and extras are rounded to 6 digits."""
+    log = MetricsLog(tmp_path / "metrics.csv", extra_fields=("policy_entropy",))
+    log.episode(10, 1, 1 / 3, 10, 2 / 3, 0.5701689999999999, 0.04011750810697893, -4.35, [1e-9])
+    row = (tmp_path / "metrics.csv").read_text().splitlines()[1]
+    assert row == f"10,1,{1 / 3!r},10,{2 / 3!r},0.570169,0.0401175,-4.35,1e-09"
+
+
 def test_resume_truncates_rows_after_the_checkpoint(tmp_path):
     """sync() is the byte length a resumed log truncates to: later rows are gone, none doubled."""
     path = tmp_path / "metrics.csv"
