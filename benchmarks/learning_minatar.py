@@ -82,11 +82,13 @@ LEARNERS = {
     "psadpg-exp-ent0.3": _screen(
         "PSADPG expected + alpha auto (0.3 log n)", "psadpg", f"{EXPECTED} {AUTO} 0.3"
     ),
-    # the screening's best, confirmed on every game (seeds 3 and 4: a part of their own)
+    # the screening's best, confirmed on every game (seeds 3 and 4: a part of their own), at
+    # the confirmation's rate: one seed per process, three processes on two cores (fifth session)
     "psadpg-exp-ent0.6": dataclasses.replace(
         _screen("PSADPG expected + alpha auto (0.6 log n)", "psadpg", AUTO_06),
         games=GAMES,
         judged=True,
+        seconds_per_100k=1330,
     ),
     # Twin critics against the overestimation benchmarks/critic_diagnosis.py measured
     "psadpg-exp-ent0.6-twin": _screen(
