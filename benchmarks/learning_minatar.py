@@ -82,13 +82,15 @@ LEARNERS = {
     "psadpg-exp-ent0.3": _screen(
         "PSADPG expected + alpha auto (0.3 log n)", "psadpg", f"{EXPECTED} {AUTO} 0.3"
     ),
-    # the screening's best, confirmed on every game (seeds 3 and 4: a part of their own), at
-    # the confirmation's rate: one seed per process, three processes on two cores (fifth session)
+    # the screening's best, confirmed on every game (seeds 3 and 4: a part of their own). Its
+    # rate, in s of one core per 100000 frames for three seeds, from the confirmation (one seed
+    # per process, three on two cores): 1330 on SpaceInvaders, 1760 on Seaquest, 1890 on Asterix
+    # (those two partly beside CI checks); the slower games' rate, so that a session's plan fits
     "psadpg-exp-ent0.6": dataclasses.replace(
         _screen("PSADPG expected + alpha auto (0.6 log n)", "psadpg", AUTO_06),
         games=GAMES,
         judged=True,
-        seconds_per_100k=1330,
+        seconds_per_100k=1800,
     ),
     # Twin critics against the overestimation benchmarks/critic_diagnosis.py measured
     "psadpg-exp-ent0.6-twin": _screen(
@@ -169,7 +171,8 @@ def commands(part: Part, args: argparse.Namespace) -> Iterator[list[str]]:
 
 def remaining_seconds(part: Part, args: argparse.Namespace) -> float:
     """Wall seconds to take ``part``'s least advanced run to ``--frames``, at the learner's rate
-    scaled with the part's seeds (an upper bound: batched seeds share the overhead)."""
+    scaled with the part's seeds (batched seeds may share overhead; on these CPUs they trained
+    no faster in aggregate, docs/minatar.md "Speed")."""
     spec = LEARNERS[part.learner]
     left = max(args.frames - min(map(minatar_report.reached, part.runs(args.out))), 0)
     scale = 1 if spec.kind == "sb3" else len(part.seeds) / spec.seeds

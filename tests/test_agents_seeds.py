@@ -29,8 +29,9 @@ FAST = {
 pytestmark = pytest.mark.slow  # every test here trains
 
 #: Measured over this run: DQN's losses are bit-identical, PSADPG's differ by at
-#: most 2.6e-7 relative (parameters by 4.9e-7) after 900 updates; 40x margin.
-LOSS_RTOL = 1e-5
+#: most 2.6e-7 relative (parameters by 4.9e-7) after 900 updates. metrics.csv keeps
+#: 6 significant digits, so values that close may round a step (up to 1e-5) apart.
+LOSS_RTOL = 3e-5
 
 
 def _rows(run):
