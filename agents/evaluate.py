@@ -5,7 +5,8 @@ in training: PSADPG emits mu(s) into ``saei.SurrogateProbabilityEnv`` with ``sam
 (``greedy``: argmax of mu(s); ``sample``: a ~ mu(s)); DQN acts on the task env, ``greedy``
 argmax q(s) and ``sample`` epsilon-greedy with the final training epsilon. Episodes are cut at
 ``--max-steps`` (default 27000, ALE's 108000-frame cap at frame skip 4: MinAtar's envs have no
-time limit). Prints mean and std of the returns, then writes them to ``DIR/eval_MODE.json``.
+time limit). Prints mean and std of the returns, then writes them to ``DIR/eval_MODE.json``,
+with how often the task env received each of its actions (``action_counts``).
 
 Exit status: 0 done; 2 bad input or a result that could not be written (one line on stderr;
 the result is printed first).
@@ -50,6 +51,31 @@ def default_seed(training_seed: int, episodes: int) -> int:
         10000
     """
     return (10_000 + training_seed * episodes) % (SEED_BOUND - episodes + 1)
+
+
+class ActionCounts(gym.Wrapper[Any, Any, Any, Any]):
+    """Counts the actions a ``Discrete`` env receives (Gymnasium's wrappers record returns only).
+
+    Example:
+        >>> env = ActionCounts(gym.make("CartPole-v1"))
+        >>> _ = env.reset(seed=0)
+        >>> for action in (1, 1, 0):
+        ...     _ = env.step(action)
+        >>> env.counts.tolist()
+        [1, 2]
+    """
+
+    def __init__(self, env: gym.Env[Any, Any]) -> None:
+        super().__init__(env)
+        space = env.action_space
+        if not isinstance(space, gym.spaces.Discrete):
+            raise TypeError(f"ActionCounts needs a Discrete action space, got {space}")
+        self.start = int(space.start)
+        self.counts = np.zeros(int(space.n), dtype=np.int64)
+
+    def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
+        self.counts[int(action) - self.start] += 1
+        return self.env.step(action)
 
 
 def _checkpoint_path(run_dir: Path) -> Path:
@@ -136,7 +162,8 @@ def evaluate(
         raise ConfigError(f"max_steps must be >= 1, got {max_steps}")
     agent, ckpt, task_env = load_run(run_dir)
     cfg = ckpt["config"]
-    env = agent.wrap_env(task_env, sampling=mode)
+    counted = ActionCounts(task_env)
+    env = agent.wrap_env(counted, sampling=mode)
     seed = default_seed(cfg.seed, episodes) if seed is None else seed
     policy = agent.eval_policy(mode, seed=seed)
     played = run_episodes(env, lambda obs, _: policy(obs), episodes, seed=seed, max_steps=max_steps)
@@ -154,6 +181,7 @@ def evaluate(
         "max_steps": max_steps,
         "cut_episodes": played.cut,
         "returns": played.returns,
+        "action_counts": counted.counts.tolist(),
     }
 
 

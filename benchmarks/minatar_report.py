@@ -4,9 +4,12 @@ It reads run directories only: ``metrics.csv`` through :func:`agents.metrics.rea
 ``saei-plot`` does), ``summary.json``, ``eval_greedy.json`` and ``eval_sample.json``. On each
 game the learners compare at their equal budget, the frames its least advanced run reached:
 the training return is per seed the mean return of the last 100 episodes ended by then; the
-spread over seeds is its standard deviation; the largest drop after peak is the largest fall
-of that running mean below its running peak, on 50 points up to the budget; the evaluations
-are the mean returns of the final policies, of the runs evaluated where they stand.
+spread over seeds is its standard deviation; the late spread is the standard deviation over
+seeds of each seed's running mean averaged over the last fifth of the budget (10 of the 50
+points), which is less subject to where a seed's last window happens to end; the largest
+drop after peak is the largest fall of that running mean below its running peak, on 50 points
+up to the budget; the evaluations are the mean returns of the final policies, of the runs
+evaluated where they stand.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from benchmarks.runner import MODES, markdown, mean_std, read_json, trained_step
 
 WINDOW = 100  # episodes in the running mean
 POINTS = 50  # of each curve, up to the budget
+LATE = POINTS // 5  # the points of the late spread: the last fifth of the budget
 REFERENCE = "dqn"  # what the claims judge against
 Row = dict[str, Any]
 
@@ -70,6 +74,7 @@ def summarise(runs: dict[str, list[Path]]) -> tuple[NDArray[np.float64], dict[st
         final = curves[:, -1]
         row: Row = {"budget": budget, "seeds": len(dirs), "final": final.tolist()}
         row |= {"spread": float(np.std(final)), "drop": [max_drop(c) for c in curves]}
+        row["late_spread"] = float(np.std(np.nanmean(curves[:, -LATE:], axis=1)))
         row |= {m: [e[m]["mean_return"] for e in evals if m in e] for m in MODES}
         row["eval_steps"] = sorted({e[m]["trained_steps"] for e in evals for m in e})
         counts = ("cut_episodes", "episodes")
@@ -132,10 +137,11 @@ def eval_note(row: Row) -> str:
 def table(rows: dict[tuple[str, str], Row], labels: dict[str, str]) -> list[str]:
     """The report's table, a line per game and learner, and the evaluation episodes cut short."""
     header = "game | learner | seeds | frames (equal budget) | training return | greedy eval | "
-    header += "sampled eval | spread over seeds | largest drop after peak"
+    header += "sampled eval | spread over seeds | late spread | largest drop after peak"
     cells = [
         [g, labels[lrn], r["seeds"], r["budget"], mean_std(r["final"]), mean_std(r["greedy"])]
-        + [mean_std(r["sample"]), f"{r['spread']:.2f}", mean_std(r["drop"])]
+        + [mean_std(r["sample"]), f"{r['spread']:.2f}", f"{r['late_spread']:.2f}"]
+        + [mean_std(r["drop"])]
         for (g, lrn), r in rows.items()
     ]
     lines = markdown(header, cells)

@@ -1,11 +1,12 @@
 """saei-eval: its evaluation loop, its default seed, and bad run directories (issue 23)."""
 
+import gymnasium as gym
 import pytest
 import torch
 
 from agents import evaluate as evaluate_cli
 from agents import train as train_cli
-from agents.evaluate import evaluate
+from agents.evaluate import ActionCounts, evaluate
 
 QUICK = ["--env", "CartPole-v1", "--total-steps", "300", "--learning-starts", "100"]
 QUICK += ["--checkpoint-every", "100", "--no-progress"]
@@ -39,6 +40,17 @@ def test_episode_k_is_reset_with_seed_plus_k(finished_run):
     together = evaluate(finished_run, episodes=3, seed=40)["returns"]
     alone = [evaluate(finished_run, episodes=1, seed=40 + k)["returns"][0] for k in range(3)]
     assert together == alone
+
+
+def test_the_result_counts_the_task_actions_of_every_step(finished_run):
+    result = evaluate(finished_run, episodes=3, seed=40, mode="sample")
+    assert len(result["action_counts"]) == 2  # CartPole's two actions
+    assert sum(result["action_counts"]) == round(result["mean_length"] * 3)
+
+
+def test_action_counts_refuses_a_space_that_is_not_discrete():
+    with pytest.raises(TypeError, match="ActionCounts needs a Discrete action space, got Box"):
+        ActionCounts(gym.make("Pendulum-v1"))
 
 
 def test_the_default_seed_of_a_run_trained_near_2_32_stays_a_seed(finished_run, tmp_path):

@@ -204,11 +204,11 @@ def test_the_report_reads_the_runs_at_their_equal_budget_and_judges_the_claims(t
     text = report.write(runs, labels, ["psadpg"], 500_000, figure, results, {"dqn x": 12.0})
     lines = text.splitlines()
     assert lines[2] == (
-        "| Breakout | PSADPG (one-hot) | 2 | 3000 | 3.05 ± 0.05 | 2.00 | 1.00 | 0.05 "
+        "| Breakout | PSADPG (one-hot) | 2 | 3000 | 3.05 ± 0.05 | 2.00 | 1.00 | 0.05 | 0.05 "
         "| 0.00 ± 0.00 | <!-- 1 of 2 seeds evaluated, the others mid-stage -->"
     )
     assert lines[3] == (
-        "| Breakout | DQN | 2 | 3000 | 3.60 ± 0.10 | 4.00 ± 0.00 | 3.00 ± 0.00 | 0.10 "
+        "| Breakout | DQN | 2 | 3000 | 3.60 ± 0.10 | 4.00 ± 0.00 | 3.00 ± 0.00 | 0.10 | 0.10 "
         "| 0.40 ± 0.10 | <!-- evaluated at 3000,4000 -->"
     )
     assert "cut at their step cap (the policy stalled): Breakout DQN greedy 4 of 20." in text
@@ -218,6 +218,16 @@ def test_the_report_reads_the_runs_at_their_equal_budget_and_judges_the_claims(t
     numbers = json.loads(results.read_text())
     assert set(numbers) == {"Breakout/psadpg", "Breakout/dqn"}
     assert numbers["Breakout/dqn"]["final"] == pytest.approx([3.5, 3.7])
+
+
+def test_the_late_spread_averages_the_last_fifth_so_a_final_spike_counts_less(tmp_path):
+    steps = np.arange(1, 301) * 10  # an episode every 10 frames, to 3000
+    flat = _run(tmp_path / "flat", steps, [3.0] * 300)
+    spike = _run(tmp_path / "spike", steps, [3.0] * 290 + [13.0] * 10)  # from frame 2910
+    _, rows = report.summarise({"psadpg": [flat, spike]})
+    # final windows 3.0 and 4.0; the last fifth's 10 points: 3.0 x 8, 3.4 and 4.0 (mean 3.14)
+    assert rows["psadpg"]["spread"] == pytest.approx(0.5)
+    assert rows["psadpg"]["late_spread"] == pytest.approx(0.07)
 
 
 def test_the_benchmark_docstring_examples_hold():
