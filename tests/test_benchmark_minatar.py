@@ -227,6 +227,7 @@ def test_the_late_spread_averages_the_last_fifth_so_a_final_spike_counts_less(tm
     _, rows = report.summarise({"psadpg": [flat, spike]})
     # final windows 3.0 and 4.0; the last fifth's 10 points: 3.0 x 8, 3.4 and 4.0 (mean 3.14)
     assert rows["psadpg"]["spread"] == pytest.approx(0.5)
+    assert rows["psadpg"]["late"] == pytest.approx([3.0, 3.14])
     assert rows["psadpg"]["late_spread"] == pytest.approx(0.07)
 
 
