@@ -18,7 +18,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -56,6 +56,9 @@ def default_seed(training_seed: int, episodes: int) -> int:
 class ActionCounts(gym.Wrapper[Any, Any, Any, Any]):
     """Counts the actions a ``Discrete`` env receives (Gymnasium's wrappers record returns only).
 
+    The counts are the agent's decisions: what the env repeats below itself (Atari's frame
+    skip, its no-op starts) is not counted.
+
     Example:
         >>> env = ActionCounts(gym.make("CartPole-v1"))
         >>> _ = env.reset(seed=0)
@@ -63,6 +66,10 @@ class ActionCounts(gym.Wrapper[Any, Any, Any, Any]):
         ...     _ = env.step(action)
         >>> env.counts.tolist()
         [1, 2]
+        >>> env.step(2)
+        Traceback (most recent call last):
+        ...
+        ValueError: 2 is not an action of Discrete(2)
     """
 
     def __init__(self, env: gym.Env[Any, Any]) -> None:
@@ -73,7 +80,9 @@ class ActionCounts(gym.Wrapper[Any, Any, Any, Any]):
         self.start = int(space.start)
         self.counts = np.zeros(int(space.n), dtype=np.int64)
 
-    def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        if not self.action_space.contains(action):
+            raise ValueError(f"{action!r} is not an action of {self.action_space}")
         self.counts[int(action) - self.start] += 1
         return self.env.step(action)
 
@@ -131,7 +140,7 @@ def evaluate(
     seed: int | None = None,
     max_steps: int = MAX_EVAL_STEPS,
 ) -> dict[str, Any]:
-    """Evaluate the checkpoint in ``run_dir``; returns mean, std and the returns.
+    """Evaluate the checkpoint in ``run_dir``: mean, std, the returns and the action counts.
 
     Args:
         mode: ``greedy`` or ``sample``.

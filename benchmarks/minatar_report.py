@@ -74,7 +74,7 @@ def summarise(runs: dict[str, list[Path]]) -> tuple[NDArray[np.float64], dict[st
         final = curves[:, -1]
         row: Row = {"budget": budget, "seeds": len(dirs), "final": final.tolist()}
         row |= {"spread": float(np.std(final)), "drop": [max_drop(c) for c in curves]}
-        late = np.nanmean(curves[:, -LATE:], axis=1)
+        late = np.mean(curves[:, -LATE:], axis=1)  # NaN where a seed has no episode, as final
         row |= {"late": late.tolist(), "late_spread": float(np.std(late))}
         row |= {m: [e[m]["mean_return"] for e in evals if m in e] for m in MODES}
         row["eval_steps"] = sorted({e[m]["trained_steps"] for e in evals for m in e})

@@ -42,15 +42,41 @@ def test_episode_k_is_reset_with_seed_plus_k(finished_run):
     assert together == alone
 
 
-def test_the_result_counts_the_task_actions_of_every_step(finished_run):
-    result = evaluate(finished_run, episodes=3, seed=40, mode="sample")
+@pytest.mark.parametrize("algo", ["psadpg", "dqn"])
+def test_the_result_counts_the_task_actions_of_every_step(finished_run, tmp_path, algo):
+    run = finished_run
+    if algo == "dqn":  # DQN acts on the task env itself, PSADPG through the surrogate
+        run = tmp_path / "dqn-CartPole-v1-seed0"
+        assert train_cli.main(["dqn", *QUICK, "--out", str(run)]) == 0
+    result = evaluate(run, episodes=3, seed=40, mode="sample")
     assert len(result["action_counts"]) == 2  # CartPole's two actions
     assert sum(result["action_counts"]) == round(result["mean_length"] * 3)
 
 
-def test_action_counts_refuses_a_space_that_is_not_discrete():
-    with pytest.raises(TypeError, match="ActionCounts needs a Discrete action space, got Box"):
-        ActionCounts(gym.make("Pendulum-v1"))
+class _Shifted(gym.Env):
+    """One-step episodes, actions -1, 0 and 1."""
+
+    action_space = gym.spaces.Discrete(3, start=-1)
+    observation_space = gym.spaces.Discrete(1)
+
+    def reset(self, *, seed=None, options=None):
+        return 0, {}
+
+    def step(self, action):
+        return 0, float(action), True, False, {}
+
+
+def test_action_counts_counts_from_the_spaces_start_and_refuses_other_spaces():
+    env = ActionCounts(_Shifted())
+    for action in (-1, 1, 1):
+        env.reset()
+        env.step(action)
+    assert env.counts.tolist() == [1, 0, 2]
+    with pytest.raises(ValueError, match="2 is not an action of Discrete"):
+        env.step(2)
+    with gym.make("Pendulum-v1") as box:
+        with pytest.raises(TypeError, match="needs a Discrete action space, got Box"):
+            ActionCounts(box)
 
 
 def test_the_default_seed_of_a_run_trained_near_2_32_stays_a_seed(finished_run, tmp_path):

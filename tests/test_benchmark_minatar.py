@@ -229,6 +229,9 @@ def test_the_late_spread_averages_the_last_fifth_so_a_final_spike_counts_less(tm
     assert rows["psadpg"]["spread"] == pytest.approx(0.5)
     assert rows["psadpg"]["late"] == pytest.approx([3.0, 3.14])
     assert rows["psadpg"]["late_spread"] == pytest.approx(0.07)
+    header, _, line = report.table({("Breakout", "psadpg"): rows["psadpg"]}, {"psadpg": "P"})
+    assert "| spread over seeds | late spread | largest drop after peak |" in header
+    assert "| 0.50 | 0.07 | 0.00 ± 0.00 |" in line
 
 
 def test_the_benchmark_docstring_examples_hold():
