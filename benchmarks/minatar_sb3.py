@@ -19,6 +19,7 @@ import importlib
 import json
 import pickle
 import re
+import signal
 import sys
 import zipfile
 from pathlib import Path
@@ -35,6 +36,7 @@ import saei
 from agents.config import RMSPROP_ALPHA, RMSPROP_CENTERED, RMSPROP_EPS, minatar_overrides
 from agents.envs import make_task_env
 from agents.evaluate import default_seed
+from agents.loop import Interrupted
 from agents.psadpg import NEAR_GREEDY
 from agents.schedules import LinearSchedule
 from saei.evaluation import EpisodePolicy, run_episodes
@@ -159,6 +161,39 @@ class EpisodeLog(BaseCallback):
         return True
 
 
+class StopOnSignal(BaseCallback):
+    """Ends ``learn()`` at the step in which SIGINT or SIGTERM came, so that the caller saves
+    a whole checkpoint (SB3 has no such callback; an exception raised mid-step could leave a
+    replay half written). SB3 stops before it stores and learns from that step, as at its
+    CheckpointCallback's saves. Its handlers hold from ``with`` to its end; ``signum``: the
+    first.
+
+    >>> with StopOnSignal() as stop:
+    ...     signal.raise_signal(signal.SIGTERM)
+    ...     stop.signum, stop._on_step()
+    (<Signals.SIGTERM: 15>, False)
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.signum: signal.Signals | None = None
+        self._previous: dict[int, Any] = {}
+
+    def _catch(self, signum: int, frame: Any) -> None:
+        self.signum = self.signum or signal.Signals(signum)
+
+    def _on_step(self) -> bool:
+        return self.signum is None
+
+    def __enter__(self) -> StopOnSignal:
+        self._previous = {s: signal.signal(s, self._catch) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for s, handler in self._previous.items():
+            signal.signal(s, handler)
+
+
 def keep_rows_to(path: Path, step: int, header: str = COLUMNS) -> int:
     """Drop the rows of ``metrics.csv`` after ``step`` (trained again); how many are left. A new
     file gets ``header``, an existing one keeps its own.
@@ -179,7 +214,11 @@ def keep_rows_to(path: Path, step: int, header: str = COLUMNS) -> int:
 
 
 def train(args: argparse.Namespace) -> Any:
-    """Train (or resume) to ``args.total_steps``; the model."""
+    """Train (or resume) to ``args.total_steps``; the model.
+
+    Raises:
+        Interrupted: SIGINT or SIGTERM came; the model and replay were saved at its step.
+    """
     cls = getattr(stable_baselines3, args.algo)
     task = make_task_env(args.env)
     env = task if args.algo == "DQN" else saei.SurrogateProbabilityEnv(task)
@@ -203,15 +242,18 @@ def train(args: argparse.Namespace) -> Any:
     if model.num_timesteps < args.total_steps:
         log = EpisodeLog(args.out / "metrics.csv", episodes)
         saves = PrunedCheckpoints(args.checkpoint_every, str(args.out), save_replay_buffer=True)
-        model.learn(
-            args.total_steps - model.num_timesteps,
-            callback=CallbackList([saves, log]),
-            reset_num_timesteps=False,
-        )
+        with StopOnSignal() as stop:
+            model.learn(
+                args.total_steps - model.num_timesteps,
+                callback=CallbackList([saves, log, stop]),
+                reset_num_timesteps=False,
+            )
         model_file, replay_file = _files(args.out, model.num_timesteps)
         model.save(model_file)
         model.save_replay_buffer(replay_file)
         prune(args.out)
+        if stop.signum is not None:
+            raise Interrupted(stop.signum, model.num_timesteps, [model_file, replay_file])
         summary = {"algo": args.algo, "env_id": args.env, "seed": args.seed}
         summary |= {"total_steps": model.num_timesteps, "episodes": log.episodes}
         (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -266,8 +308,11 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(1)  # as saei-train: parts share the cores
     try:
         evaluate(train(args), args)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # before learn()'s own handlers are in place
         sys.exit(f"minatar_sb3: interrupted; {args.out} resumes from its last checkpoint")
+    except Interrupted as exc:
+        print(f"minatar_sb3: {exc}; the same command resumes from there", file=sys.stderr)
+        sys.exit(128 + exc.signum)
 
 
 if __name__ == "__main__":

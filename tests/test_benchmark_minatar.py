@@ -327,6 +327,49 @@ def test_an_sb3_surrogate_run_resumes_through_its_checkpoint_with_its_replay(tmp
         assert (result["trained_steps"], result["episodes"], len(result["returns"])) == (300, 2, 2)
 
 
+@pytest.mark.slow
+def test_an_sb3_run_stopped_by_sigterm_saves_its_step_and_resumes_from_it(tmp_path, capsys):
+    """SIGTERM at step 150 (as ``kill`` sends it to a background job, where SIGINT is ignored):
+    a checkpoint at 150, no summary, exit 143; the same command then ends at 200. SB3 leaves
+    ``learn()`` before it stores and learns from the step whose callback said stop (the same
+    point its CheckpointCallback saves at), so step 150 alone is neither kept nor learned."""
+    pytest.importorskip("minatar")
+    sb3 = pytest.importorskip("benchmarks.minatar_sb3")
+    import signal
+
+    from stable_baselines3 import TD3
+    from stable_baselines3.common.save_util import load_from_pkl
+
+    argv = ["TD3", "--env", "MinAtar/Breakout-v1", "--out", str(tmp_path), "--eval-episodes", "1"]
+    argv += ["--checkpoint-every", "1000", "--kwargs", '{"learning_starts": 100}']
+    argv += ["--total-steps", "200"]
+    log_step = sb3.EpisodeLog._on_step
+
+    def signalled_at_150(log):
+        if log.num_timesteps == 150:
+            signal.raise_signal(signal.SIGTERM)
+        return log_step(log)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(sb3.EpisodeLog, "_on_step", signalled_at_150)
+        with pytest.raises(SystemExit) as stopped:
+            sb3.main(argv)
+    assert stopped.value.code == 128 + signal.SIGTERM
+    err = capsys.readouterr().err
+    assert "minatar_sb3: interrupted by signal 15 at step 150; checkpoint saved to" in err
+    assert sorted(p.name for p in tmp_path.glob("rl_model*")) == [
+        "rl_model_150_steps.zip",
+        "rl_model_replay_buffer_150_steps.pkl",
+    ]
+    assert not (tmp_path / "summary.json").exists()
+    assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL  # the handlers are put back
+    sb3.main(argv)
+    model = TD3.load(tmp_path / "rl_model_200_steps.zip")
+    assert model.num_timesteps == 200 and model._n_updates == 99  # steps 101 to 200 but 150
+    assert load_from_pkl(tmp_path / "rl_model_replay_buffer_200_steps.pkl").size() == 199
+    assert json.loads((tmp_path / "summary.json").read_text())["total_steps"] == 200
+
+
 def test_the_sb3_episode_log_reports_the_entropy_the_env_sampled_from(tmp_path):
     sb3 = pytest.importorskip("benchmarks.minatar_sb3")
     path = tmp_path / "metrics.csv"
