@@ -308,7 +308,7 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(1)  # as saei-train: parts share the cores
     try:
         evaluate(train(args), args)
-    except KeyboardInterrupt:  # before learn()'s own handlers are in place
+    except KeyboardInterrupt:  # outside learn(), where StopOnSignal's handlers do not hold
         sys.exit(f"minatar_sb3: interrupted; {args.out} resumes from its last checkpoint")
     except Interrupted as exc:
         print(f"minatar_sb3: {exc}; the same command resumes from there", file=sys.stderr)
