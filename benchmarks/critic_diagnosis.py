@@ -1,18 +1,23 @@
 """Why a learner falls short: its critic against Monte-Carlo returns, its gradient norms.
 
-Plays held-out episodes of each ``psadpg`` or ``dqn`` run (seeds from its evaluation seed +
-50000) with the policy its critic values (PSADPG a ~ mu(s), DQN greedy), and compares the
-critic's value on every state (PSADPG Q(s, mu(s)), twin: the minimum; DQN max_a q) with the
-return that followed (:func:`soft_returns`). PSADPG adds the norms of the actor's gradient
-and of dQ/dp along the simplex, and mu(s)'s entropy.
+Plays held-out episodes of each ``psadpg`` or ``dqn`` run, or SB3 TD3 / DDPG run of
+``benchmarks/minatar_sb3.py`` (seeds from its evaluation seed + 50000), with the policy its
+critic values (PSADPG a ~ mu(s), DQN greedy, TD3 a ~ its actor's p(s) without the exploration
+noise), and compares the critic's value on every state (PSADPG Q(s, mu(s)), twin: the
+minimum; DQN max_a q; TD3 the minimum of its twin Q(s, p(s))) with the return that followed
+(:func:`soft_returns`). The actor-critic runs add the norms of the actor's gradient and of
+dQ/dp along the simplex, and the policy's entropy.
 
     python benchmarks/critic_diagnosis.py \\
         runs/minatar/psadpg-exp-ent0.6/psadpg-MinAtar-Breakout-v1-seed*
+    python benchmarks/critic_diagnosis.py \\
+        runs/minatar/sb3-td3-simplex-ent/sb3-td3-simplex-ent-MinAtar-Breakout-v1-seed*
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -24,12 +29,14 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # `benchmarks` as a script
 
+import saei
 from agents.checkpoint import CheckpointError
 from agents.dqn import DQN
+from agents.envs import make_task_env
 from agents.evaluate import default_seed, load_run
 from agents.psadpg import NEAR_GREEDY, PSADPG, entropy
 from benchmarks.runner import at_least_one
-from saei.evaluation import run_episodes
+from saei.evaluation import Episodes, run_episodes
 
 HELD_OUT_OFFSET = 50_000
 
@@ -77,35 +84,32 @@ def soft_returns(
     return out, finished
 
 
+@dataclasses.dataclass
+class Playback:
+    """A run's held-out episodes and what its critic says of every state they visited."""
+
+    env: StepLog  # its rewards and terminations, step by step
+    played: Episodes
+    value: np.ndarray  # the critic's value of each state under the policy played
+    bonus: np.ndarray  # the target's bonus at each state (alpha H(mu(s)); 0 without one)
+    gradients: dict[str, float]
+    gamma: float
+    n_step: int
+    clip_rewards: bool
+
+
 def diagnose(run_dir: Path, episodes: int, max_steps: int) -> dict[str, Any]:
     """The critic's error against Monte-Carlo returns and the gradient norms of one run."""
-    agent, ckpt, task_env = load_run(run_dir)
-    cfg = ckpt["config"]
-    mode = "sample" if isinstance(agent, PSADPG) else "greedy"  # the policy the critic values
-    env = StepLog(agent.wrap_env(task_env, sampling=mode))
-    seen: list[np.ndarray] = []
-    policy = agent.eval_policy(mode, seed=0)
-
-    def act(obs: Any, info: Any) -> Any:
-        seen.append(np.asarray(obs))
-        return policy(obs)
-
-    seed = default_seed(cfg.seed, episodes) + HELD_OUT_OFFSET
-    played = run_episodes(env, act, episodes, seed=seed, max_steps=max_steps)
-    obs = torch.from_numpy(np.stack(seen)).unsqueeze(0)  # (1, steps, ...)
-    if isinstance(agent, PSADPG):
-        value, bonus, gradients = _psadpg(agent, obs)
-    else:
-        assert isinstance(agent, DQN), f"{agent.algo}: only psadpg and dqn runs are diagnosed"
-        with torch.no_grad():
-            value = agent.q(obs).max(-1).values[0].numpy()
-        bonus, gradients = np.zeros_like(value), {}
-    rewards = np.asarray(env.rewards)
-    if cfg.clip_rewards:  # as training's gym.wrappers.ClipReward(env, -1, 1)
+    sb3 = not (run_dir / "checkpoint.pt").exists() and any(run_dir.glob("rl_model_*_steps.zip"))
+    run = (_play_sb3 if sb3 else _play_ours)(run_dir, episodes, max_steps)
+    rewards = np.asarray(run.env.rewards)
+    if run.clip_rewards:  # as training's gym.wrappers.ClipReward(env, -1, 1)
         rewards = np.clip(rewards, -1.0, 1.0)
-    ends = np.cumsum(played.lengths)
-    per = zip(np.split(rewards, ends[:-1]), np.split(bonus, ends[:-1]), ends, strict=True)
-    returns = [soft_returns(r, b, env.terminated[e - 1], cfg.gamma, cfg.n_step) for r, b, e in per]
+    ends = np.cumsum(run.played.lengths)
+    per = zip(np.split(rewards, ends[:-1]), np.split(run.bonus, ends[:-1]), ends, strict=True)
+    returns = [
+        soft_returns(r, b, run.env.terminated[e - 1], run.gamma, run.n_step) for r, b, e in per
+    ]
     g, mask = (np.concatenate(x) for x in zip(*returns, strict=True))
     if mask.sum() < 2:
         raise ValueError(
@@ -113,16 +117,83 @@ def diagnose(run_dir: Path, episodes: int, max_steps: int) -> dict[str, Any]:
             "terminate lose their last 3 / (1 - gamma) steps, all with gamma = 1); "
             "raise --max-steps or --episodes"
         )
-    q, mc = value[mask], g[mask]
+    q, mc = run.value[mask], g[mask]
     error = q - mc
-    out = {"run": str(run_dir), "states": int(mask.sum()), "episode_returns": played.returns}
-    out |= {"episode_lengths": played.lengths, "mean_q": float(q.mean())}
+    out = {"run": str(run_dir), "states": int(mask.sum()), "episode_returns": run.played.returns}
+    out |= {"episode_lengths": run.played.lengths, "mean_q": float(q.mean())}
     out |= {"mean_mc_return": float(mc.mean()), "bias": float(error.mean())}
     out |= {
         "rmse": float(np.sqrt((error**2).mean())),
         "correlation": float(np.corrcoef(q, mc)[0, 1]),
     }
-    return out | gradients
+    return out | run.gradients
+
+
+def _play(
+    env: gym.Env[Any, Any], policy: Any, seed: int, episodes: int, max_steps: int
+) -> tuple[StepLog, Episodes, np.ndarray]:
+    """``episodes`` of ``policy`` from reset seed ``seed`` on; the env's log, the episodes and
+    every observation acted on, stacked."""
+    log, seen = StepLog(env), []
+
+    def act(obs: Any, info: Any) -> Any:
+        seen.append(np.asarray(obs))
+        return policy(obs)
+
+    played = run_episodes(log, act, episodes, seed=seed, max_steps=max_steps)
+    return log, played, np.stack(seen)
+
+
+def _play_ours(run_dir: Path, episodes: int, max_steps: int) -> Playback:
+    agent, ckpt, task_env = load_run(run_dir)
+    cfg = ckpt["config"]
+    mode = "sample" if isinstance(agent, PSADPG) else "greedy"  # the policy the critic values
+    seed = default_seed(cfg.seed, episodes) + HELD_OUT_OFFSET
+    env, played, seen = _play(
+        agent.wrap_env(task_env, sampling=mode),
+        agent.eval_policy(mode, seed=0),
+        seed,
+        episodes,
+        max_steps,
+    )
+    obs = torch.from_numpy(seen).unsqueeze(0)  # (1, steps, ...)
+    if isinstance(agent, PSADPG):
+        value, bonus, gradients = _psadpg(agent, obs)
+    else:
+        assert isinstance(agent, DQN), f"{agent.algo}: only psadpg and dqn runs are diagnosed"
+        with torch.no_grad():
+            value = agent.q(obs).max(-1).values[0].numpy()
+        bonus, gradients = np.zeros_like(value), {}
+    return Playback(env, played, value, bonus, gradients, cfg.gamma, cfg.n_step, cfg.clip_rewards)
+
+
+def _play_sb3(run_dir: Path, episodes: int, max_steps: int) -> Playback:
+    """An SB3 TD3 / DDPG run of ``benchmarks/minatar_sb3.py`` at its newest checkpoint."""
+    import stable_baselines3  # only SB3's runs need it
+
+    from benchmarks import minatar_sb3
+
+    summary_file = run_dir / "summary.json"
+    if not summary_file.is_file():
+        raise ValueError(f"{run_dir}: an SB3 run without summary.json (not trained to its end)")
+    summary = json.loads(summary_file.read_text())
+    if summary["algo"] not in ("TD3", "DDPG"):
+        raise ValueError(
+            f"{run_dir}: {summary['algo']} runs are not diagnosed (SB3's TD3 and DDPG are: "
+            "their critics value a deterministic actor)"
+        )
+    model_file, _ = minatar_sb3._files(run_dir, minatar_sb3.saved_steps(run_dir)[0])
+    model = getattr(stable_baselines3, summary["algo"]).load(model_file, device="cpu")
+    seed = default_seed(summary["seed"], episodes) + HELD_OUT_OFFSET
+    env, played, seen = _play(
+        saei.SurrogateProbabilityEnv(make_task_env(summary["env_id"])),  # samples, as training
+        lambda obs: model.predict(obs, deterministic=True)[0],
+        seed,
+        episodes,
+        max_steps,
+    )
+    value, gradients = _td3(model, model.policy.obs_to_tensor(seen)[0])
+    return Playback(env, played, value, np.zeros_like(value), gradients, model.gamma, 1, False)
 
 
 def _psadpg(agent: PSADPG, obs: torch.Tensor) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
@@ -138,15 +209,38 @@ def _psadpg(agent: PSADPG, obs: torch.Tensor) -> tuple[np.ndarray, np.ndarray, d
     loss = -(head.mean() + (alpha * h).mean())
     grads = torch.autograd.grad(loss, list(agent.actor.parameters()), retain_graph=True)
     dq_dp = torch.autograd.grad(head.sum(), probs)[0][0]
+    stats = _actor_stats(grads, dq_dp, probs[0].detach())
+    return value[0].detach().numpy(), (alpha * h[0]).detach().numpy(), stats
+
+
+def _td3(model: Any, obs: torch.Tensor) -> tuple[np.ndarray, dict[str, float]]:
+    """TD3's (and DDPG's) value of its actor's p(s) on ``obs`` (the minimum over its critics,
+    as its target takes), the norms of the actor loss's gradient (SB3's: -Q1(s, p(s)), with
+    the policy's entropy bonus where it has one) and of dQ1/dp's simplex part, and p(s)'s
+    entropy."""
+    actor, critic = model.actor, model.critic
+    scaled = actor(obs)  # SB3's scaled action: 2 p - 1 on the simplex entries
+    with torch.no_grad():
+        value = torch.cat(critic(obs, scaled), dim=1).min(dim=1).values
+    loss = -critic.q1_forward(obs, scaled).mean()
+    grads = torch.autograd.grad(loss, list(actor.parameters()))
+    probs = ((scaled.detach() + 1.0) / 2.0).requires_grad_()
+    dq_dp = torch.autograd.grad(critic(obs, 2.0 * probs - 1.0)[0].sum(), probs)[0]
+    return value.numpy(), _actor_stats(grads, dq_dp, probs.detach())
+
+
+def _actor_stats(
+    grads: tuple[torch.Tensor, ...], dq_dp: torch.Tensor, probs: torch.Tensor
+) -> dict[str, float]:
+    """The actor loss's gradient norm, the mean norm of dQ/dp's simplex part, and the policy's
+    mean entropy and fraction of near-greedy states (``probs``: one row per state)."""
     tangent = dq_dp - dq_dp.mean(-1, keepdim=True)  # the simplex's directions sum to 0
     norm = torch.linalg.vector_norm(torch.cat([g.flatten() for g in grads]))
-    stats = {
-        "actor_grad_norm": float(norm),
-        "dq_dp_tangent_norm": float(tangent.norm(dim=-1).mean()),
-    }
-    stats |= {"policy_entropy": float(h.detach().mean())}
+    stats = {"actor_grad_norm": float(norm)}
+    stats |= {"dq_dp_tangent_norm": float(tangent.norm(dim=-1).mean())}
+    stats |= {"policy_entropy": float(entropy(probs).mean())}
     stats |= {"near_greedy_frac": float((probs.max(-1).values > NEAR_GREEDY).float().mean())}
-    return value[0].detach().numpy(), (alpha * h[0]).detach().numpy(), stats
+    return stats
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -1,9 +1,12 @@
 """benchmarks/critic_diagnosis.py: the critic against Monte-Carlo returns (issue 24's diagnosis)."""
 
 import doctest
+import json
+import shutil
 
 import numpy as np
 import pytest
+import torch
 
 from agents import train as train_cli
 from tests.helpers import load_benchmark
@@ -61,6 +64,47 @@ def test_dqn_is_diagnosed_on_its_greedy_values(runs):
     assert "actor_grad_norm" not in result
 
 
+@pytest.fixture(scope="module")
+def td3_run(tmp_path_factory):
+    """SB3 TD3 + SimplexTD3Policy through the wrapper, as benchmarks/minatar_sb3.py trains it."""
+    pytest.importorskip("minatar")
+    sb3 = pytest.importorskip("benchmarks.minatar_sb3")
+    out = tmp_path_factory.mktemp("sb3") / "sb3-td3-MinAtar-Breakout-v1-seed0"
+    argv = ["TD3", "--env", "MinAtar/Breakout-v1", "--out", str(out), "--total-steps", "200"]
+    argv += ["--checkpoint-every", "100", "--eval-episodes", "1", "--simplex-floor"]
+    argv += ["--policy", "saei.integrations.sb3_simplex:SimplexTD3Policy"]
+    argv += ["--kwargs", '{"learning_starts": 100, "policy_kwargs": {"ent_coef": 0.15}}']
+    sb3.main(argv)
+    return out
+
+
+def test_an_sb3_td3_run_gets_the_critic_error_and_the_actor_gradients(td3_run):
+    result = diagnosis.diagnose(td3_run, episodes=2, max_steps=500)
+    assert result["states"] == sum(result["episode_lengths"])  # Breakout's episodes terminate
+    assert result["bias"] == pytest.approx(result["mean_q"] - result["mean_mc_return"])
+    assert result["actor_grad_norm"] > 0 and result["dq_dp_tangent_norm"] > 0
+    assert 0 < result["policy_entropy"] <= np.log(3) + 1e-6
+    assert 0 <= result["near_greedy_frac"] <= 1
+
+
+def test_td3s_value_is_its_critics_minimum_and_dq_dp_its_q_table_about_its_mean(td3_run):
+    from stable_baselines3 import TD3
+
+    model = TD3.load(td3_run / "rl_model_200_steps.zip", device="cpu")
+    obs = torch.rand(4, *model.observation_space.shape)
+    value, stats = diagnosis._td3(model, obs)
+    with torch.no_grad():
+        scaled = model.actor(obs)
+        q1, q2 = model.critic(obs, scaled)
+        features = model.critic.extract_features(obs, model.critic.features_extractor)
+        table = model.critic.q_networks[0](features)  # Q1(s, p) = p . table(s), linear in p
+    np.testing.assert_allclose(value, torch.minimum(q1, q2)[:, 0].numpy(), rtol=1e-6)
+    tangent = (table - table.mean(-1, keepdim=True)).norm(dim=-1).mean()
+    assert stats["dq_dp_tangent_norm"] == pytest.approx(float(tangent), rel=1e-5)
+    p = (scaled + 1) / 2
+    assert stats["policy_entropy"] == pytest.approx(float(-(p * p.log()).sum(-1).mean()), rel=1e-5)
+
+
 def _refused(capsys, argv):
     with pytest.raises(SystemExit) as stop:
         diagnosis.main(argv)
@@ -92,3 +136,22 @@ def test_a_missing_run_is_one_line(tmp_path, capsys):
 
 def test_the_docstring_example_runs():
     assert doctest.testmod(diagnosis).failed == 0
+
+
+def test_an_sb3_run_other_than_td3_or_ddpg_is_one_line(td3_run, tmp_path, capsys):
+    sac = shutil.copytree(td3_run, tmp_path / "sb3-sac-MinAtar-Breakout-v1-seed0")
+    summary = json.loads((sac / "summary.json").read_text())
+    (sac / "summary.json").write_text(json.dumps(summary | {"algo": "SAC"}))
+    message = _refused(capsys, [str(sac)])
+    assert message.endswith(
+        "SAC runs are not diagnosed (SB3's TD3 and DDPG are: their critics "
+        "value a deterministic actor)"
+    )
+
+
+def test_an_sb3_run_not_trained_to_its_end_is_one_line(td3_run, tmp_path, capsys):
+    cut = shutil.copytree(td3_run, tmp_path / "sb3-td3-cut")
+    (cut / "summary.json").unlink()
+    assert "an SB3 run without summary.json (not trained to its end)" in _refused(
+        capsys, [str(cut)]
+    )
