@@ -1,12 +1,13 @@
 """Why a learner falls short: its critic against Monte-Carlo returns, its gradient norms.
 
-Plays held-out episodes of each ``psadpg`` or ``dqn`` run, or SB3 TD3 / DDPG run of
+Plays held-out episodes of each ``psadpg`` or ``dqn`` run, or SB3 TD3 / DDPG / SAC run of
 ``benchmarks/minatar_sb3.py`` (seeds from its evaluation seed + 50000), with the policy its
 critic values (PSADPG a ~ mu(s), DQN greedy, TD3 a ~ its actor's p(s) without the exploration
-noise), and compares the critic's value on every state (PSADPG Q(s, mu(s)), twin: the
-minimum; DQN max_a q; TD3 the minimum of its twin Q(s, p(s))) with the return that followed
-(:func:`soft_returns`). The actor-critic runs add the norms of the actor's gradient and of
-dQ/dp along the simplex, and the policy's entropy.
+noise, SAC a ~ pi(s)), and compares the critic's value on every state (PSADPG Q(s, mu(s)),
+twin: the minimum; DQN max_a q; SB3 the minimum of its twin Q(s, a)) with the return that
+followed (:func:`soft_returns`; SAC's soft target adds -alpha log pi(a|s)). The actor-critic
+runs add the norms of the actor's gradient and of dQ/dp along the simplex, and the entropy of
+the vector the env samples from (without TD3's exploration noise).
 
     python benchmarks/critic_diagnosis.py \\
         runs/minatar/psadpg-exp-ent0.6/psadpg-MinAtar-Breakout-v1-seed*
@@ -168,7 +169,7 @@ def _play_ours(run_dir: Path, episodes: int, max_steps: int) -> Playback:
 
 
 def _play_sb3(run_dir: Path, episodes: int, max_steps: int) -> Playback:
-    """An SB3 TD3 / DDPG run of ``benchmarks/minatar_sb3.py`` at its newest checkpoint."""
+    """An SB3 TD3, DDPG or SAC run of ``benchmarks/minatar_sb3.py`` at its newest checkpoint."""
     import stable_baselines3  # only SB3's runs need it
 
     from benchmarks import minatar_sb3
@@ -177,23 +178,67 @@ def _play_sb3(run_dir: Path, episodes: int, max_steps: int) -> Playback:
     if not summary_file.is_file():
         raise ValueError(f"{run_dir}: an SB3 run without summary.json (not trained to its end)")
     summary = json.loads(summary_file.read_text())
-    if summary["algo"] not in ("TD3", "DDPG"):
+    if summary["algo"] not in ("TD3", "DDPG", "SAC"):
         raise ValueError(
-            f"{run_dir}: {summary['algo']} runs are not diagnosed (SB3's TD3 and DDPG are: "
-            "their critics value a deterministic actor)"
+            f"{run_dir}: {summary['algo']} runs are not diagnosed (SB3's TD3, DDPG and SAC "
+            "through the surrogate are)"
         )
-    model_file, _ = minatar_sb3._files(run_dir, minatar_sb3.saved_steps(run_dir)[0])
+    model_file, _ = minatar_sb3.checkpoint_files(run_dir, minatar_sb3.saved_steps(run_dir)[0])
     model = getattr(stable_baselines3, summary["algo"]).load(model_file, device="cpu")
+    sac = summary["algo"] == "SAC"
+    played_actions, log_probs = [], []
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            x = model.policy.obs_to_tensor(obs)[0]
+            scaled, log_prob = model.actor.action_log_prob(x) if sac else (model.actor(x), 0.0)
+        played_actions.append(scaled[0])
+        log_probs.append(float(log_prob))
+        return np.asarray(model.policy.unscale_action(scaled.numpy())[0])
+
     seed = default_seed(summary["seed"], episodes) + HELD_OUT_OFFSET
     env, played, seen = _play(
         saei.SurrogateProbabilityEnv(make_task_env(summary["env_id"])),  # samples, as training
-        lambda obs: model.predict(obs, deterministic=True)[0],
+        act,
         seed,
         episodes,
         max_steps,
     )
-    value, gradients = _td3(model, model.policy.obs_to_tensor(seen)[0])
-    return Playback(env, played, value, np.zeros_like(value), gradients, model.gamma, 1, False)
+    obs, actions = model.policy.obs_to_tensor(seen)[0], torch.stack(played_actions)
+    value, gradients = _sb3_critic(model, obs, actions)
+    bonus = -_sac_alpha(model) * np.asarray(log_probs)  # SAC's soft target; TD3: 0
+    return Playback(env, played, value, bonus, gradients, model.gamma, 1, False)
+
+
+def _sac_alpha(model: Any) -> float:
+    """SAC's entropy coefficient (learned or fixed); 0 for TD3 and DDPG."""
+    if getattr(model, "log_ent_coef", None) is not None:
+        return float(torch.exp(model.log_ent_coef.detach()))
+    return float(getattr(model, "ent_coef_tensor", 0.0))
+
+
+def _sb3_critic(
+    model: Any, obs: torch.Tensor, actions: torch.Tensor
+) -> tuple[np.ndarray, dict[str, float]]:
+    """An SB3 actor-critic's value of the (scaled) ``actions`` played on ``obs``: the minimum
+    over its critics, as its target takes. The norms of the actor loss's gradient (SB3's:
+    TD3 -Q1(s, actor(s)), with the policy's entropy bonus where it has one; SAC
+    alpha log pi(a|s) - min Q(s, a), a ~ pi(s)) and of dQ1/dp's simplex part at the played
+    vectors, and their entropy."""
+    actor, critic = model.actor, model.critic
+    with torch.no_grad():
+        value = torch.cat(critic(obs, actions), dim=1).min(dim=1).values
+    if hasattr(actor, "action_log_prob"):  # SAC
+        actions_pi, log_prob = actor.action_log_prob(obs)
+        q_pi = torch.cat(critic(obs, actions_pi), dim=1).min(dim=1).values
+        loss = (_sac_alpha(model) * log_prob - q_pi).mean()
+    else:
+        loss = -critic.q1_forward(obs, actor(obs)).mean()
+    grads = torch.autograd.grad(loss, list(actor.parameters()))
+    unit = (actions + 1.0) / 2.0  # the env's Box(0, 1) action, normalised as the env does
+    probs = (unit / unit.sum(-1, keepdim=True)).requires_grad_()
+    dq_dp = torch.autograd.grad(critic(obs, 2.0 * probs - 1.0)[0].sum(), probs)[0]
+    return value.numpy(), _actor_stats(grads, dq_dp, probs.detach())
 
 
 def _psadpg(agent: PSADPG, obs: torch.Tensor) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
@@ -211,22 +256,6 @@ def _psadpg(agent: PSADPG, obs: torch.Tensor) -> tuple[np.ndarray, np.ndarray, d
     dq_dp = torch.autograd.grad(head.sum(), probs)[0][0]
     stats = _actor_stats(grads, dq_dp, probs[0].detach())
     return value[0].detach().numpy(), (alpha * h[0]).detach().numpy(), stats
-
-
-def _td3(model: Any, obs: torch.Tensor) -> tuple[np.ndarray, dict[str, float]]:
-    """TD3's (and DDPG's) value of its actor's p(s) on ``obs`` (the minimum over its critics,
-    as its target takes), the norms of the actor loss's gradient (SB3's: -Q1(s, p(s)), with
-    the policy's entropy bonus where it has one) and of dQ1/dp's simplex part, and p(s)'s
-    entropy."""
-    actor, critic = model.actor, model.critic
-    scaled = actor(obs)  # SB3's scaled action: 2 p - 1 on the simplex entries
-    with torch.no_grad():
-        value = torch.cat(critic(obs, scaled), dim=1).min(dim=1).values
-    loss = -critic.q1_forward(obs, scaled).mean()
-    grads = torch.autograd.grad(loss, list(actor.parameters()))
-    probs = ((scaled.detach() + 1.0) / 2.0).requires_grad_()
-    dq_dp = torch.autograd.grad(critic(obs, 2.0 * probs - 1.0)[0].sum(), probs)[0]
-    return value.numpy(), _actor_stats(grads, dq_dp, probs.detach())
 
 
 def _actor_stats(

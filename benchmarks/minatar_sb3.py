@@ -89,21 +89,22 @@ def settings(algo: str, seed: int) -> dict[str, Any]:
     return out | {"replay_buffer_class": OneHotReplayBuffer}
 
 
-def _files(run: Path, step: int) -> tuple[Path, Path]:
+def checkpoint_files(run: Path, step: int) -> tuple[Path, Path]:
+    """The model and replay files of ``run``'s checkpoint at ``step``."""
     return run / f"{PREFIX}_{step}_steps.zip", run / f"{PREFIX}_replay_buffer_{step}_steps.pkl"
 
 
 def saved_steps(run: Path) -> list[int]:
     """The steps at which ``run`` holds a model and a replay buffer, newest first."""
     names = [re.fullmatch(rf"{PREFIX}_(\d+)_steps\.zip", p.name) for p in run.glob("*.zip")]
-    steps = [int(m[1]) for m in names if m and _files(run, int(m[1]))[1].is_file()]
+    steps = [int(m[1]) for m in names if m and checkpoint_files(run, int(m[1]))[1].is_file()]
     return sorted(steps, reverse=True)
 
 
 def prune(run: Path) -> None:
     """Remove all but the newest checkpoint (a replay pickle holds up to 100000 frames)."""
     for step in saved_steps(run)[1:]:
-        for path in _files(run, step):
+        for path in checkpoint_files(run, step):
             path.unlink()
 
 
@@ -118,7 +119,7 @@ class PrunedCheckpoints(CheckpointCallback):
 def resume(cls: Any, run: Path, env: gym.Env[Any, Any]) -> Any:
     """The newest checkpoint in ``run`` that loads, with its replay (the others removed)."""
     for step in saved_steps(run):
-        model_file, replay_file = _files(run, step)
+        model_file, replay_file = checkpoint_files(run, step)
         try:
             model = cls.load(model_file, env=env, device="cpu")
             model.load_replay_buffer(replay_file)
@@ -248,7 +249,7 @@ def train(args: argparse.Namespace) -> Any:
                 callback=CallbackList([saves, log, stop]),
                 reset_num_timesteps=False,
             )
-        model_file, replay_file = _files(args.out, model.num_timesteps)
+        model_file, replay_file = checkpoint_files(args.out, model.num_timesteps)
         model.save(model_file)
         model.save_replay_buffer(replay_file)
         prune(args.out)

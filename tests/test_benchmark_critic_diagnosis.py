@@ -64,18 +64,27 @@ def test_dqn_is_diagnosed_on_its_greedy_values(runs):
     assert "actor_grad_norm" not in result
 
 
-@pytest.fixture(scope="module")
-def td3_run(tmp_path_factory):
-    """SB3 TD3 + SimplexTD3Policy through the wrapper, as benchmarks/minatar_sb3.py trains it."""
+def _sb3_run(parent, algo, policy, *flags, kwargs='{"learning_starts": 100}'):
+    """An SB3 run through the wrapper, as benchmarks/minatar_sb3.py trains it (200 steps)."""
     pytest.importorskip("minatar")
     sb3 = pytest.importorskip("benchmarks.minatar_sb3")
-    out = tmp_path_factory.mktemp("sb3") / "sb3-td3-MinAtar-Breakout-v1-seed0"
-    argv = ["TD3", "--env", "MinAtar/Breakout-v1", "--out", str(out), "--total-steps", "200"]
-    argv += ["--checkpoint-every", "100", "--eval-episodes", "1", "--simplex-floor"]
-    argv += ["--policy", "saei.integrations.sb3_simplex:SimplexTD3Policy"]
-    argv += ["--kwargs", '{"learning_starts": 100, "policy_kwargs": {"ent_coef": 0.15}}']
-    sb3.main(argv)
+    out = parent / f"sb3-{algo.lower()}-MinAtar-Breakout-v1-seed0"
+    argv = [algo, "--env", "MinAtar/Breakout-v1", "--out", str(out), "--total-steps", "200"]
+    argv += ["--checkpoint-every", "100", "--eval-episodes", "1", *flags]
+    sb3.main([*argv, "--policy", f"saei.integrations.sb3_simplex:{policy}", "--kwargs", kwargs])
     return out
+
+
+@pytest.fixture(scope="module")
+def td3_run(tmp_path_factory):
+    kwargs = '{"learning_starts": 100, "policy_kwargs": {"ent_coef": 0.15}}'
+    parent = tmp_path_factory.mktemp("td3")
+    return _sb3_run(parent, "TD3", "SimplexTD3Policy", "--simplex-floor", kwargs=kwargs)
+
+
+@pytest.fixture(scope="module")
+def sac_run(tmp_path_factory):
+    return _sb3_run(tmp_path_factory.mktemp("sac"), "SAC", "SimplexSACPolicy")
 
 
 def test_an_sb3_td3_run_gets_the_critic_error_and_the_actor_gradients(td3_run):
@@ -87,22 +96,36 @@ def test_an_sb3_td3_run_gets_the_critic_error_and_the_actor_gradients(td3_run):
     assert 0 <= result["near_greedy_frac"] <= 1
 
 
-def test_td3s_value_is_its_critics_minimum_and_dq_dp_its_q_table_about_its_mean(td3_run):
-    from stable_baselines3 import TD3
+@pytest.mark.parametrize("algo", ["TD3", "SAC"])
+def test_the_sb3_value_is_the_critics_minimum_and_dq_dp_its_q_table_about_its_mean(
+    td3_run, sac_run, algo
+):
+    import stable_baselines3
 
-    model = TD3.load(td3_run / "rl_model_200_steps.zip", device="cpu")
+    run = {"TD3": td3_run, "SAC": sac_run}[algo]
+    model = getattr(stable_baselines3, algo).load(run / "rl_model_200_steps.zip", device="cpu")
     obs = torch.rand(4, *model.observation_space.shape)
-    value, stats = diagnosis._td3(model, obs)
+    actions = torch.rand(4, 3) * 2 - 1  # SB3's scaled actions, off the simplex as SAC's are
+    value, stats = diagnosis._sb3_critic(model, obs, actions)
     with torch.no_grad():
-        scaled = model.actor(obs)
-        q1, q2 = model.critic(obs, scaled)
+        q1, q2 = model.critic(obs, actions)
         features = model.critic.extract_features(obs, model.critic.features_extractor)
         table = model.critic.q_networks[0](features)  # Q1(s, p) = p . table(s), linear in p
     np.testing.assert_allclose(value, torch.minimum(q1, q2)[:, 0].numpy(), rtol=1e-6)
     tangent = (table - table.mean(-1, keepdim=True)).norm(dim=-1).mean()
     assert stats["dq_dp_tangent_norm"] == pytest.approx(float(tangent), rel=1e-5)
-    p = (scaled + 1) / 2
+    p = (actions + 1) / 2
+    p = p / p.sum(-1, keepdim=True)  # what the env samples from
     assert stats["policy_entropy"] == pytest.approx(float(-(p * p.log()).sum(-1).mean()), rel=1e-5)
+    assert stats["actor_grad_norm"] > 0
+
+
+def test_sacs_returns_add_its_soft_bonus_at_the_actions_it_played(sac_run):
+    run = diagnosis._play_sb3(sac_run, episodes=2, max_steps=500)
+    steps = sum(run.played.lengths)
+    assert run.value.shape == run.bonus.shape == (steps,) and np.all(run.bonus != 0)
+    result = diagnosis.diagnose(sac_run, episodes=2, max_steps=500)
+    assert result["states"] == steps and result["actor_grad_norm"] > 0
 
 
 def _refused(capsys, argv):
@@ -138,14 +161,13 @@ def test_the_docstring_example_runs():
     assert doctest.testmod(diagnosis).failed == 0
 
 
-def test_an_sb3_run_other_than_td3_or_ddpg_is_one_line(td3_run, tmp_path, capsys):
-    sac = shutil.copytree(td3_run, tmp_path / "sb3-sac-MinAtar-Breakout-v1-seed0")
-    summary = json.loads((sac / "summary.json").read_text())
-    (sac / "summary.json").write_text(json.dumps(summary | {"algo": "SAC"}))
-    message = _refused(capsys, [str(sac)])
+def test_an_sb3_run_other_than_td3_ddpg_or_sac_is_one_line(td3_run, tmp_path, capsys):
+    dqn = shutil.copytree(td3_run, tmp_path / "sb3-dqn-MinAtar-Breakout-v1-seed0")
+    summary = json.loads((dqn / "summary.json").read_text())
+    (dqn / "summary.json").write_text(json.dumps(summary | {"algo": "DQN"}))
+    message = _refused(capsys, [str(dqn)])
     assert message.endswith(
-        "SAC runs are not diagnosed (SB3's TD3 and DDPG are: their critics "
-        "value a deterministic actor)"
+        "DQN runs are not diagnosed (SB3's TD3, DDPG and SAC through the surrogate are)"
     )
 
 
