@@ -107,6 +107,15 @@ LEARNERS = {
         "TD3",
         TD3_SIMPLEX + """ --kwargs '{"policy_kwargs": {"ent_coef": 0.15}}'""",
     ),
+    # ent_coef 0.15 kept H(p(s)) at 0.88 nats on Breakout at 500000 frames, with small action
+    # gaps (critic_diagnosis.py): the coefficient learned toward the floor PSADPG did best with
+    "sb3-td3-simplex-auto0.6": _screen(
+        "SB3 TD3 + SimplexTD3Policy (floor noise, ent_coef auto to 0.6 log n)",
+        "TD3",
+        TD3_SIMPLEX
+        + " --simplex-entropy-target --kwargs"
+        + """ '{"policy_kwargs": {"ent_coef": "auto_0.15", "target_entropy_ratio": 0.6}}'""",
+    ),
     "sb3-sac-simplex": _screen(
         "SB3 SAC + SimplexSACPolicy",
         "SAC",

@@ -41,7 +41,7 @@ from agents.psadpg import NEAR_GREEDY
 from agents.schedules import LinearSchedule
 from saei.evaluation import EpisodePolicy, run_episodes
 from saei.integrations.sb3 import OneHotReplayBuffer, deploy
-from saei.integrations.sb3_simplex import SimplexFloorNoise
+from saei.integrations.sb3_simplex import SimplexEntropyTarget, SimplexFloorNoise
 from saei.sampling import Sampling
 
 PREFIX = "rl_model"  # CheckpointCallback's file names: PREFIX_STEP_steps.zip, ...
@@ -244,9 +244,14 @@ def train(args: argparse.Namespace) -> Any:
         log = EpisodeLog(args.out / "metrics.csv", episodes)
         saves = PrunedCheckpoints(args.checkpoint_every, str(args.out), save_replay_buffer=True)
         with StopOnSignal() as stop:
+            # the entropy target first: a checkpoint at a step holds that step's coefficient
+            callbacks: list[BaseCallback] = (
+                [SimplexEntropyTarget()] if args.simplex_entropy_target else []
+            )
+            callbacks += [saves, log, stop]
             model.learn(
                 args.total_steps - model.num_timesteps,
-                callback=CallbackList([saves, log, stop]),
+                callback=CallbackList(callbacks),
                 reset_num_timesteps=False,
             )
         model_file, replay_file = checkpoint_files(args.out, model.num_timesteps)
@@ -303,6 +308,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--policy", default="MlpPolicy", help="SB3's name, or MODULE:CLASS")
     parser.add_argument("--kwargs", type=json.loads, default={}, help="constructor arguments")
     parser.add_argument("--simplex-floor", action="store_true", help="TD3/DDPG: the floor noise")
+    parser.add_argument(
+        "--simplex-entropy-target",
+        action="store_true",
+        help='TD3/DDPG: learn SimplexTD3Policy\'s ent_coef "auto" (SimplexEntropyTarget)',
+    )
     parser.add_argument("--eval-episodes", type=int, default=10)
     parser.add_argument("--max-steps", type=int, default=5_000, help="evaluation episodes' cap")
     args = parser.parse_args(argv)

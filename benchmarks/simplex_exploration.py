@@ -1,9 +1,11 @@
 """SB3 TD3 + SimplexTD3Policy on CartPole-v1: which exploration, measured over seeds.
 
 ``none`` (the env's categorical draw only, as DA-AC), ``floor`` (``SimplexFloorNoise``, eps
-1 -> 0.05 over the first half), ``entropy`` (``ent_coef`` 0.05) and ``floor+entropy``, with
-``OneHotReplayBuffer`` and ``continuous_preset``; greedy returns on the raw env, kept per
-variant, seed and steps in ``--out`` so that a rerun trains only what is missing.
+1 -> 0.05 over the first half), ``entropy`` (``ent_coef`` 0.05), ``floor+entropy`` and
+``floor+auto`` (``ent_coef`` learned from 0.05 toward 0.6 log 2 nats by
+``SimplexEntropyTarget``), with ``OneHotReplayBuffer`` and ``continuous_preset``; greedy
+returns on the raw env, kept per variant, seed and steps in ``--out`` so that a rerun trains
+only what is missing.
 
     python benchmarks/simplex_exploration.py --seeds 0 1 2 --steps 10000
 """
@@ -23,9 +25,13 @@ import torch
 import saei
 from saei.integrations.sb3 import OneHotReplayBuffer, evaluate_on_task
 from saei.integrations.sb3_presets import continuous_preset
-from saei.integrations.sb3_simplex import SimplexFloorNoise, SimplexTD3Policy
+from saei.integrations.sb3_simplex import (
+    SimplexEntropyTarget,
+    SimplexFloorNoise,
+    SimplexTD3Policy,
+)
 
-VARIANTS = ("none", "floor", "entropy", "floor+entropy")
+VARIANTS = ("none", "floor", "entropy", "floor+entropy", "floor+auto")
 
 
 def train(variant: str, seed: int, steps: int) -> dict[str, Any]:
@@ -37,8 +43,11 @@ def train(variant: str, seed: int, steps: int) -> dict[str, Any]:
     noise = SimplexFloorNoise(env.action_space, 1.0, 0.05, steps // 2) if floor else None
     replay = {"replay_buffer_class": OneHotReplayBuffer}
     settings = continuous_preset(seed=seed, learning_starts=1000, action_noise=noise, **replay)
-    settings["policy_kwargs"]["ent_coef"] = 0.05 if "entropy" in variant else 0.0
-    model = TD3(SimplexTD3Policy, env, **settings).learn(steps)
+    auto = {"ent_coef": "auto_0.05", "target_entropy_ratio": 0.6}
+    entropy = auto if "auto" in variant else {"ent_coef": 0.05 if "entropy" in variant else 0.0}
+    settings["policy_kwargs"] |= entropy
+    callback = SimplexEntropyTarget() if "auto" in variant else None
+    model = TD3(SimplexTD3Policy, env, **settings).learn(steps, callback=callback)
     returns = evaluate_on_task(model, gym.make("CartPole-v1"), n_episodes=10, seed=10_000)
     return {"greedy": float(np.mean(returns)), "seconds": time.perf_counter() - t0}
 

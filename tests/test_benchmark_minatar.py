@@ -327,6 +327,24 @@ def test_an_sb3_surrogate_run_resumes_through_its_checkpoint_with_its_replay(tmp
         assert (result["trained_steps"], result["episodes"], len(result["returns"])) == (300, 2, 2)
 
 
+def test_an_sb3_td3_run_learns_its_entropy_coefficient_and_resumes_with_it(tmp_path):
+    pytest.importorskip("minatar")
+    sb3 = pytest.importorskip("benchmarks.minatar_sb3")
+    from stable_baselines3 import TD3
+
+    flags = bench.LEARNERS["sb3-td3-simplex-auto0.6"].flags
+    argv = ["TD3", "--env", "MinAtar/Breakout-v1", "--out", str(tmp_path), "--eval-episodes", "1"]
+    argv += ["--checkpoint-every", "100", *flags[:-1]]
+    kwargs = json.loads(flags[-1]) | {"learning_starts": 100}
+    sb3.main([*argv, json.dumps(kwargs), "--total-steps", "150"])
+    first = TD3.load(tmp_path / "rl_model_150_steps.zip", device="cpu").critic
+    assert first.learned and first.target_entropy == pytest.approx(0.6 * np.log(3))
+    assert first.coefficient() < 0.15  # the fresh actor's entropy is above 0.6 log 3
+    sb3.main([*argv, json.dumps(kwargs), "--total-steps", "200"])
+    second = TD3.load(tmp_path / "rl_model_200_steps.zip", device="cpu").critic
+    assert second.coefficient() < first.coefficient()  # resumed from 150's, not from 0.15
+
+
 @pytest.mark.slow
 def test_an_sb3_run_stopped_by_sigterm_saves_its_step_and_resumes_from_it(tmp_path, capsys):
     """SIGTERM at step 150 (as ``kill`` sends it to a background job, where SIGINT is ignored):

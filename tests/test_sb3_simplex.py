@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+import re
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -20,6 +23,7 @@ from saei.integrations.sb3_presets import continuous_preset  # noqa: E402
 
 SimplexBlocks = sb3.SimplexBlocks
 SimplexCritic = sb3.SimplexCritic
+SimplexEntropyTarget = sb3.SimplexEntropyTarget
 SimplexFloorNoise = sb3.SimplexFloorNoise
 SimplexSACPolicy = sb3.SimplexSACPolicy
 SimplexTD3Policy = sb3.SimplexTD3Policy
@@ -140,6 +144,57 @@ def test_entropy_bonus_enters_only_the_actors_objective():
         th.testing.assert_close(critic.q1_forward(obs, uniform), q + 0.5 * np.log(2.0))
 
 
+def _auto_td3(ratio: float, start: str = "auto_0.5", **kwargs):
+    return TD3(
+        SimplexTD3Policy,
+        saei.SurrogateProbabilityEnv(OneState(spaces.Discrete(3))),
+        learning_starts=10,
+        policy_kwargs={"ent_coef": start, "target_entropy_ratio": ratio, "net_arch": [16]},
+        seed=0,
+        device="cpu",
+        **kwargs,
+    )
+
+
+def test_a_learned_entropy_coefficient_falls_above_its_target_and_rises_below():
+    # the fresh actor is near uniform: H near log 3, above 0.2 log 3 and below 1.0 log 3
+    high, low = _auto_td3(0.2), _auto_td3(1.0)
+    assert high.critic.target_entropy == pytest.approx(0.2 * np.log(3))
+    for model in (high, low):
+        assert model.critic.coefficient() == pytest.approx(0.5)
+        model.learn(60, callback=SimplexEntropyTarget(learning_rate=0.01))
+    # 50 Adam steps of about 0.01 each in log space, none before learning_starts
+    assert high.critic.coefficient() == pytest.approx(0.5 * np.exp(-0.5), rel=0.05)
+    assert low.critic.coefficient() == pytest.approx(0.5 * np.exp(0.5), rel=0.05)
+
+
+def test_the_learned_coefficient_enters_the_actors_objective_and_is_saved(tmp_path):
+    model = _auto_td3(0.2).learn(40, callback=SimplexEntropyTarget(learning_rate=0.01))
+    alpha = model.critic.coefficient()
+    obs, uniform = th.zeros(2, 2), th.zeros(2, 3)  # scaled (1/2, 1/2, 1/2): normalised uniform
+    with th.no_grad():
+        q = model.critic(obs, uniform)[0]
+        bonus = model.critic.q1_forward(obs, uniform) - q
+    th.testing.assert_close(bonus, th.full_like(q, alpha * np.log(3)))
+    model.save(tmp_path / "model.zip")
+    loaded = TD3.load(tmp_path / "model.zip", device="cpu")
+    assert loaded.critic.coefficient() == pytest.approx(alpha) and alpha != pytest.approx(0.5)
+    assert loaded.policy.target_entropy_ratio == 0.2
+
+
+def test_the_entropy_target_needs_a_learned_coefficient():
+    fixed = policy_for(spaces.Discrete(2), ent_coef=0.1)
+    assert not fixed.critic.learned and fixed.critic.coefficient() == 0.1
+    model = TD3(SimplexTD3Policy, saei.make("CartPole-v1"), learning_starts=10, device="cpu")
+    with pytest.raises(
+        TypeError,
+        match=r"SimplexEntropyTarget learns SimplexTD3Policy's "
+        r"ent_coef='auto' or 'auto_X'; this model's policy is SimplexTD3Policy",
+    ):
+        model.learn(20, callback=SimplexEntropyTarget())
+    assert _auto_td3(0.5, start="auto").critic.coefficient() == pytest.approx(1.0)
+
+
 class TinyTorso(BaseFeaturesExtractor):
     """A user's own features extractor (as MinAtar's conv torso would be)."""
 
@@ -191,7 +246,8 @@ def test_floor_noise_anneals_and_mixes_with_uniform_through_the_env():
 def test_the_policies_are_handed_on_by_the_integrations_one_import():
     from saei.integrations import sb3 as integration
 
-    for name in ("SimplexTD3Policy", "SimplexSACPolicy", "SimplexCritic", "SimplexFloorNoise"):
+    names = ("SimplexTD3Policy", "SimplexSACPolicy", "SimplexCritic", "SimplexFloorNoise")
+    for name in (*names, "SimplexEntropyTarget"):
         assert getattr(integration, name) is getattr(sb3, name)
         assert name in integration.__all__
 
@@ -205,8 +261,20 @@ def test_floor_noise_needs_no_joint_table():
 
 def test_bad_settings_are_refused_with_the_value():
     box = saei.make("CartPole-v1").action_space
-    with pytest.raises(ValueError, match=r"ent_coef must be a finite number >= 0, received -1"):
-        policy_for(spaces.Discrete(2), ent_coef=-1)
+    for bad in (-1, "auto_0", "auto_x", "automatic", math.inf, True):
+        with pytest.raises(
+            ValueError,
+            match=rf"ent_coef must be a finite number >= 0, 'auto' or 'auto_X' with X > 0, "
+            rf"received {re.escape(repr(bad))}$",
+        ):
+            policy_for(spaces.Discrete(2), ent_coef=bad)
+    for bad in (0, 1.5):
+        with pytest.raises(
+            ValueError, match=rf"target_entropy_ratio must be in \(0, 1\], received {bad}"
+        ):
+            policy_for(spaces.Discrete(2), ent_coef="auto", target_entropy_ratio=bad)
+    with pytest.raises(ValueError, match=r"learning_rate must be a number > 0, received 0"):
+        SimplexEntropyTarget(learning_rate=0)
     with pytest.raises(TypeError, match=r"Box\(0, 1\) action space of saei.SurrogateProbab"):
         TD3(SimplexTD3Policy, saei.SurrogateLogitEnv(gym.make("CartPole-v1")), device="cpu")
     with pytest.raises(ValueError, match=r"has 3 surrogate entries, but the action space"):

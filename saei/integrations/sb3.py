@@ -12,9 +12,10 @@ the two pieces a user needs around them:
   instead of the agent's probability vector, the storage choice of PSADPG.
 * :func:`deploy` and :func:`evaluate_on_task`: a trained model as a
   :class:`saei.TaskPolicy` acting on the original discrete env.
-* :class:`SimplexTD3Policy`, :class:`SimplexSACPolicy` and
-  :class:`SimplexFloorNoise`: policies made for the simplex, with a critic
-  exact for the interface (:mod:`saei.integrations.sb3_simplex`).
+* :class:`SimplexTD3Policy`, :class:`SimplexSACPolicy`,
+  :class:`SimplexFloorNoise` and :class:`SimplexEntropyTarget`: policies made
+  for the simplex, with a critic exact for the interface, and their
+  exploration (:mod:`saei.integrations.sb3_simplex`).
 
 The buffers live in :mod:`saei.integrations.sb3_replay`, the policies in
 :mod:`saei.integrations.sb3_simplex`; this module, the integration's one
@@ -42,6 +43,7 @@ from saei.integrations.sb3_replay import (
 )
 from saei.integrations.sb3_simplex import (
     SimplexCritic,
+    SimplexEntropyTarget,
     SimplexFloorNoise,
     SimplexSACPolicy,
     SimplexTD3Policy,
@@ -54,6 +56,7 @@ __all__ = [
     "OneHotNStepReplayBuffer",
     "OneHotReplayBuffer",
     "SimplexCritic",
+    "SimplexEntropyTarget",
     "SimplexFloorNoise",
     "SimplexSACPolicy",
     "SimplexTD3Policy",

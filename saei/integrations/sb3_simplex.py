@@ -18,7 +18,9 @@ must extrapolate to the interior points where the actor's gradient reads it.
   simplex block, a sigmoid per ``MultiBinary`` bit and SB3's tanh on ``Box``
   leaves, so its actions lie on the simplex inside the env's ``Box``; critics
   :class:`SimplexCritic`. ``ent_coef`` adds ``ent_coef * H(mu(s))`` to the
-  actor's objective (SB3's TD3 and DDPG read ``q1_forward`` only there).
+  actor's objective (SB3's TD3 and DDPG read ``q1_forward`` only there);
+  ``ent_coef="auto"`` is learned toward a target entropy by the callback
+  :class:`SimplexEntropyTarget`, as SAC learns its alpha.
 * :class:`SimplexSACPolicy` (SAC): SB3's squashed-Gaussian actor, critics
   :class:`SimplexCritic`.
 * :class:`SimplexFloorNoise`: an ``ActionNoise`` for TD3 and DDPG that mixes
@@ -52,6 +54,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from numpy.typing import NDArray
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.policies import BaseModel
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_mlp
@@ -65,6 +68,7 @@ __all__ = [
     "MAX_JOINT_ACTIONS",
     "SimplexBlocks",
     "SimplexCritic",
+    "SimplexEntropyTarget",
     "SimplexFloorNoise",
     "SimplexSACPolicy",
     "SimplexTD3Policy",
@@ -251,17 +255,55 @@ class SimplexCritic(BaseModel):
 
 
 class _EntropyBonusCritic(SimplexCritic):
-    """:class:`SimplexCritic` whose ``q1_forward`` adds ``ent_coef * H``: TD3's actor objective."""
+    """:class:`SimplexCritic` whose ``q1_forward`` adds ``ent_coef * H``: TD3's actor objective.
 
-    def __init__(self, *args: Any, ent_coef: float = 0.0, **kwargs: Any) -> None:
+    A learned coefficient lives in the ``log_ent_coef`` buffer, so that a saved model keeps
+    it (:class:`SimplexEntropyTarget` learns it toward ``target_entropy``, in nats).
+    """
+
+    def __init__(
+        self,
+        *args: Any,
+        ent_coef: float = 0.0,
+        learned: bool = False,
+        target_entropy_ratio: float = 0.89,
+        **kwargs: Any,
+    ) -> None:
         super().__init__(*args, **kwargs)
-        self.ent_coef = ent_coef
+        self.ent_coef, self.learned = ent_coef, learned
+        self.target_entropy = target_entropy_ratio * math.log(self.blocks.joint_size)
+        if learned:
+            self.register_buffer("log_ent_coef", th.tensor(math.log(ent_coef)))
+
+    def coefficient(self) -> float:
+        """The entropy coefficient now."""
+        return math.exp(float(self.get_buffer("log_ent_coef"))) if self.learned else self.ent_coef
 
     def q1_forward(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
         q = super().q1_forward(obs, actions)
-        if self.ent_coef == 0.0:
+        if not self.learned and self.ent_coef == 0.0:
             return q
-        return q + self.ent_coef * self.blocks.entropy((actions + 1.0) / 2.0)
+        return q + self.coefficient() * self.blocks.entropy((actions + 1.0) / 2.0)
+
+
+def _ent_coef(value: float | str) -> tuple[float, bool]:
+    """``ent_coef`` as SB3's SAC spells it: a number, ``"auto"`` (learned from 1) or
+    ``"auto_X"`` (learned from X); the starting value and whether it is learned."""
+    start, learned = math.nan, False
+    if isinstance(value, str) and (value == "auto" or value.startswith("auto_")):
+        learned = True
+        try:
+            start = 1.0 if value == "auto" else float(value[5:])
+        except ValueError:
+            pass
+    elif isinstance(value, int | float) and not isinstance(value, bool):
+        start = float(value)
+    if not (math.isfinite(start) and (start > 0 if learned else start >= 0)):
+        raise ValueError(
+            "ent_coef must be a finite number >= 0, 'auto' or 'auto_X' with X > 0, "
+            f"received {value!r}"
+        )
+    return start, learned
 
 
 class SimplexActor(Actor):
@@ -293,7 +335,11 @@ class SimplexTD3Policy(TD3Policy):
     Args:
         *args: as SB3's ``TD3Policy``.
         task_action_space: the task env's action space (default ``Discrete(n)``).
-        ent_coef: weight of the entropy bonus in the actor's objective (0: none).
+        ent_coef: weight of the entropy bonus in the actor's objective (0: none), or
+            ``"auto"`` / ``"auto_X"`` (as SB3's SAC: learned, from 1 or from X), which
+            :class:`SimplexEntropyTarget` learns during ``learn()``.
+        target_entropy_ratio: a learned ``ent_coef``'s target entropy of the actor's
+            distribution over ``log`` of the number of joint discrete actions, in (0, 1].
         **kwargs: as SB3's ``TD3Policy`` (``net_arch``, ``features_extractor_class``, ...).
     """
 
@@ -301,13 +347,16 @@ class SimplexTD3Policy(TD3Policy):
         self,
         *args: Any,
         task_action_space: spaces.Space[Any] | None = None,
-        ent_coef: float = 0.0,
+        ent_coef: float | str = 0.0,
+        target_entropy_ratio: float = 0.89,
         **kwargs: Any,
     ) -> None:
-        if not (isinstance(ent_coef, int | float) and math.isfinite(ent_coef) and ent_coef >= 0):
-            raise ValueError(f"ent_coef must be a finite number >= 0, received {ent_coef!r}")
+        _ent_coef(ent_coef)
+        ratio = target_entropy_ratio
+        if not (isinstance(ratio, int | float) and 0.0 < ratio <= 1.0):
+            raise ValueError(f"target_entropy_ratio must be in (0, 1], received {ratio!r}")
         self.task_action_space = task_action_space
-        self.ent_coef = float(ent_coef)
+        self.ent_coef, self.target_entropy_ratio = ent_coef, float(ratio)
         super().__init__(*args, **kwargs)
 
     def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Actor:
@@ -317,13 +366,19 @@ class SimplexTD3Policy(TD3Policy):
 
     def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> Any:
         kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
+        start, learned = _ent_coef(self.ent_coef)
         return _EntropyBonusCritic(
-            **kwargs, task_action_space=self.task_action_space, ent_coef=self.ent_coef
+            **kwargs,
+            task_action_space=self.task_action_space,
+            ent_coef=start,
+            learned=learned,
+            target_entropy_ratio=self.target_entropy_ratio,
         ).to(self.device)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data.update(task_action_space=self.task_action_space, ent_coef=self.ent_coef)
+        data.update(target_entropy_ratio=self.target_entropy_ratio)
         return data
 
 
@@ -350,6 +405,67 @@ class SimplexSACPolicy(SACPolicy):
         data = super()._get_constructor_parameters()
         data.update(task_action_space=self.task_action_space)
         return data
+
+
+class SimplexEntropyTarget(BaseCallback):
+    """Learns :class:`SimplexTD3Policy`'s ``ent_coef="auto"`` as SAC learns its alpha.
+
+    After every env step from ``learning_starts`` on, one Adam step on ``log ent_coef`` with
+    the loss ``log_ent_coef * (H - target)``, ``H`` the mean entropy of the actor's
+    distributions (without the exploration noise) on a replay batch: the coefficient falls
+    while ``H`` is above the policy's target and rises below it. The coefficient is saved
+    with the model; the Adam state starts afresh with each ``learn()``.
+
+    Args:
+        learning_rate: Adam's step size (default: the model's at the start of ``learn()``).
+
+    Example:
+        >>> import saei
+        >>> from stable_baselines3 import TD3
+        >>> kwargs = {"ent_coef": "auto_0.5", "target_entropy_ratio": 0.3}
+        >>> model = TD3(SimplexTD3Policy, saei.make("CartPole-v1"), learning_starts=10,
+        ...             policy_kwargs=kwargs, seed=0)
+        >>> model = model.learn(60, callback=SimplexEntropyTarget())
+        >>> model.critic.coefficient() < 0.5  # near-uniform actor: above 0.3 log 2
+        True
+    """
+
+    def __init__(self, learning_rate: float | None = None) -> None:
+        super().__init__()
+        if learning_rate is not None and not (
+            isinstance(learning_rate, int | float) and learning_rate > 0
+        ):
+            raise ValueError(f"learning_rate must be a number > 0, received {learning_rate!r}")
+        self.learning_rate = learning_rate
+
+    def _init_callback(self) -> None:
+        critic: Any = getattr(self.model, "critic", None)
+        if not getattr(critic, "learned", False):
+            policy = type(getattr(self.model, "policy", None)).__name__
+            raise TypeError(
+                "SimplexEntropyTarget learns SimplexTD3Policy's ent_coef='auto' or 'auto_X'; "
+                f"this model's policy is {policy} with a fixed or no entropy coefficient"
+            )
+        self.log_ent_coef = critic.log_ent_coef.detach().clone().requires_grad_()
+        lr = self.learning_rate or self.model.lr_schedule(self.model._current_progress_remaining)
+        self.optimizer = th.optim.Adam([self.log_ent_coef], lr=lr)
+
+    def _on_step(self) -> bool:
+        model: Any = self.model  # TD3 or DDPG
+        if model.num_timesteps <= model.learning_starts:
+            return True
+        batch = model.replay_buffer.sample(model.batch_size, env=model._vec_normalize_env)
+        critic = model.critic
+        with th.no_grad():
+            h = critic.blocks.entropy((model.actor(batch.observations) + 1.0) / 2.0).mean()
+        loss = self.log_ent_coef * (h - critic.target_entropy)
+        self.optimizer.zero_grad()
+        loss.backward()
+        self.optimizer.step()
+        with th.no_grad():
+            critic.log_ent_coef.copy_(self.log_ent_coef)
+        self.logger.record("train/ent_coef", critic.coefficient())
+        return True
 
 
 class SimplexFloorNoise(ActionNoise):
