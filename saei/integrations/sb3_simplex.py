@@ -417,7 +417,7 @@ class SimplexEntropyTarget(BaseCallback):
     with the model; the Adam state starts afresh with each ``learn()``.
 
     Args:
-        learning_rate: Adam's step size (default: the model's at the start of ``learn()``).
+        learning_rate: Adam's step size (default: the model's initial learning rate).
 
     Example:
         >>> import saei
@@ -447,7 +447,7 @@ class SimplexEntropyTarget(BaseCallback):
                 f"this model's policy is {policy} with a fixed or no entropy coefficient"
             )
         self.log_ent_coef = critic.log_ent_coef.detach().clone().requires_grad_()
-        lr = self.learning_rate or self.model.lr_schedule(self.model._current_progress_remaining)
+        lr = self.learning_rate or self.model.lr_schedule(1.0)
         self.optimizer = th.optim.Adam([self.log_ent_coef], lr=lr)
 
     def _on_step(self) -> bool:
