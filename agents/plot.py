@@ -55,8 +55,10 @@ class Run(NamedTuple):
 
 
 def _variant(algo: str, cfg: dict[str, Any]) -> str:
-    if algo not in REGISTRY:
-        return algo
+    if algo not in REGISTRY:  # e.g. an SB3 run of benchmarks/minatar_sb3.py: all it records
+        shown = [(k, v) for k, v in cfg.items() if v not in (False, None, "MlpPolicy")]
+        parts = [v if k == "policy" else k if v is True else f"{k} {v}" for k, v in shown]
+        return algo + (f" ({', '.join(map(str, parts))})" if parts else "")
     default = REGISTRY[algo].config()
     parts = [f"{cfg['critic']} critic"] if "critic" in cfg else []
     for k in (k for k in VARIANT_KEYS if k in cfg and cfg[k] != getattr(default, k, None)):

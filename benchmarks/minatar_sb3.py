@@ -214,6 +214,23 @@ def keep_rows_to(path: Path, step: int, header: str = COLUMNS) -> int:
     return len(kept)
 
 
+def run_config(args: argparse.Namespace) -> dict[str, Any]:
+    """What the run is beyond its algorithm, for ``summary.json`` (and ``saei-plot``'s labels):
+    the policy class, the simplex flags set, and the constructor arguments, ``policy_kwargs``'
+    flattened in.
+
+    >>> args = argparse.Namespace(policy="m:SimplexTD3Policy", simplex_floor=True,
+    ...     simplex_entropy_target=False, kwargs={"policy_kwargs": {"ent_coef": 0.15}, "tau": 0.01})
+    >>> run_config(args)
+    {'policy': 'SimplexTD3Policy', 'simplex_floor': True, 'tau': 0.01, 'ent_coef': 0.15}
+    """
+    out: dict[str, Any] = {"policy": args.policy.rpartition(":")[2]}
+    out |= {k: True for k in ("simplex_floor", "simplex_entropy_target") if getattr(args, k)}
+    kwargs = dict(args.kwargs)
+    policy_kwargs = kwargs.pop("policy_kwargs", None) or {}
+    return out | kwargs | policy_kwargs
+
+
 def train(args: argparse.Namespace) -> Any:
     """Train (or resume) to ``args.total_steps``; the model.
 
@@ -261,7 +278,8 @@ def train(args: argparse.Namespace) -> Any:
         if stop.signum is not None:
             raise Interrupted(stop.signum, model.num_timesteps, [model_file, replay_file])
         summary = {"algo": args.algo, "env_id": args.env, "seed": args.seed}
-        summary |= {"total_steps": model.num_timesteps, "episodes": log.episodes}
+        summary |= {"config": run_config(args), "total_steps": model.num_timesteps}
+        summary |= {"episodes": log.episodes}
         (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return model
 

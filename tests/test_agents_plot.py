@@ -145,6 +145,25 @@ def test_groups_by_summary_not_folder_names(tmp_path, figures):
     assert len(set(colours)) == len(colours) == 6
 
 
+def test_sb3_runs_are_labelled_by_what_their_summary_records(tmp_path, figures):
+    """An algorithm saei-train does not know (benchmarks/minatar_sb3.py's SB3 runs): every
+    setting its summary's config records, so two policies on one algorithm are two curves."""
+
+    def sb3_run(name, seed, **config):
+        d = write_run(tmp_path / name, [0, 1], [seed, seed], algo="TD3", summary=False)
+        data = {"algo": "TD3", "env_id": "MinAtar/Breakout-v1", "seed": seed}
+        (d / "summary.json").write_text(json.dumps(data | ({"config": config} if config else {})))
+        return d
+
+    simplex = {"policy": "SimplexTD3Policy", "simplex_floor": True, "ent_coef": 0.15}
+    runs = [sb3_run("a", 0, policy="MlpPolicy"), sb3_run("b", 1, **simplex)]
+    runs += [sb3_run("c", 2, **simplex), sb3_run("d", 3)]  # an older summary: no config
+    assert plot_runs(runs, tmp_path / "c.png") == {
+        "TD3, MinAtar/Breakout-v1": 2,  # the defaults are not named
+        "TD3 (SimplexTD3Policy, simplex_floor, ent_coef 0.15), MinAtar/Breakout-v1": 2,
+    }
+
+
 def test_single_run_drawn_as_its_curve(tmp_path, figures):
     d = write_run(tmp_path / "r", [10, 20, 35], [-5, -4, -2])
     assert plot_runs([d], tmp_path / "c.png", title="r") == {

@@ -385,7 +385,9 @@ def test_an_sb3_run_stopped_by_sigterm_saves_its_step_and_resumes_from_it(tmp_pa
     model = TD3.load(tmp_path / "rl_model_200_steps.zip")
     assert model.num_timesteps == 200 and model._n_updates == 99  # steps 101 to 200 but 150
     assert load_from_pkl(tmp_path / "rl_model_replay_buffer_200_steps.pkl").size() == 199
-    assert json.loads((tmp_path / "summary.json").read_text())["total_steps"] == 200
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["total_steps"] == 200
+    assert summary["config"] == {"policy": "MlpPolicy", "learning_starts": 100}
 
 
 def test_the_sb3_episode_log_reports_the_entropy_the_env_sampled_from(tmp_path):
