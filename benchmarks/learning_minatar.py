@@ -82,15 +82,16 @@ LEARNERS = {
     "psadpg-exp-ent0.3": _screen(
         "PSADPG expected + alpha auto (0.3 log n)", "psadpg", f"{EXPECTED} {AUTO} 0.3"
     ),
-    # the screening's best, confirmed on every game (seeds 3 and 4: a part of their own). Its
-    # rate, in s of one core per 100000 frames for three seeds, from the confirmation (one seed
-    # per process, three on two cores): 1330 on SpaceInvaders, 1760 on Seaquest, 1890 on Asterix
-    # (those two partly beside CI checks); the slower games' rate, so that a session's plan fits
+    # the screening's best, confirmed with five seeds on every game (one seed per process:
+    # --seeds S). Its rate, in s of one core per 100000 frames for three seeds, from the
+    # confirmation (three processes on two cores): 1330 on SpaceInvaders, 1760 on Seaquest,
+    # 1890 on Asterix (those two partly beside CI checks); the slower games' 1800, for five
     "psadpg-exp-ent0.6": dataclasses.replace(
         _screen("PSADPG expected + alpha auto (0.6 log n)", "psadpg", AUTO_06),
         games=GAMES,
+        seeds=5,
         judged=True,
-        seconds_per_100k=1800,
+        seconds_per_100k=1800 * 5 / 3,
     ),
     # Twin critics against the overestimation benchmarks/critic_diagnosis.py measured
     "psadpg-exp-ent0.6-twin": _screen(
@@ -237,12 +238,28 @@ def report(args: argparse.Namespace, timings: dict[str, float]) -> str:
     )
 
 
+def unrun(args: argparse.Namespace) -> list[str]:
+    """The ``LEARNER on GAME`` pairs asked for of which ``args.out`` holds no run yet."""
+    held: dict[tuple[str, str], bool] = {}
+    for part in plan(args):
+        ran = any(map(minatar_report.reached, part.runs(args.out)))
+        held[part.learner, part.game] = held.get((part.learner, part.game), False) or ran
+    return [f"{learner} on {game}" for (learner, game), ran in held.items() if not ran]
+
+
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
     parts = plan(args)
     todo = [p for p in parts if next(commands(p, args), None)]
     todo.sort(key=lambda p: -remaining_seconds(p, args))
     print(plan_line([remaining_seconds(p, args) for p in todo], len(parts), args.frames, args.jobs))
+    if args.report_only and (missing := unrun(args)):
+        print(
+            f"learning_minatar: no runs of {', '.join(missing)} in {args.out}: train them "
+            "first (the same command without --report-only) or leave them out",
+            file=sys.stderr,
+        )
+        sys.exit(2)  # before the figure: a committed one is not drawn over with empty panels
     timings: dict[str, float] = {}
     failed: list[str] = []
     if not args.report_only and todo:

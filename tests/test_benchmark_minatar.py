@@ -76,6 +76,23 @@ def test_the_screening_winner_is_confirmed_on_every_game_with_its_extra_seeds_ap
     assert [p.game for p in screened] == list(bench.SCREEN_GAMES)
 
 
+def test_a_report_of_learners_without_runs_is_refused_before_the_figure(tmp_path, capsys):
+    """A committed figure is not drawn over with empty panels: the report names what is missing."""
+    _run(bench.Part("dqn", "Breakout", (0,)).runs(tmp_path)[0], [500_000], [1.0])
+    figure = tmp_path / "f.png"
+    argv = ["--report-only", "--out", str(tmp_path), "--figure", str(figure), "--seeds", "0"]
+    with pytest.raises(SystemExit) as refused:
+        bench.main([*argv, "--learners", "dqn", "sb3-dqn", "--games", "Breakout", "Asterix"])
+    assert refused.value.code == 2 and not figure.exists()
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        f"learning_minatar: no runs of sb3-dqn on Breakout, dqn on Asterix in {tmp_path}: "
+        "train them first (the same command without --report-only) or leave them out"
+    )
+    bench.main([*argv, "--learners", "dqn", "--games", "Breakout"])
+    assert figure.is_file()
+
+
 def test_the_plan_line_counts_the_parts_left_and_bounds_the_wall_time():
     line = bench.plan_line([7200.0, 1800.0], 4, 500_000, 2)
     assert line.startswith("[plan] 2 of 4 parts left to 500000 frames: about 2.5 h of one core")
