@@ -15,6 +15,7 @@ import argparse
 import json
 import os
 import sys
+import textwrap
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any, Literal, NamedTuple, NoReturn, get_args
@@ -33,6 +34,8 @@ BANDS: tuple[Band, ...] = get_args(Band)
 BAND_TITLES = {"minmax": "min-max", "std": "mean \u00b1 1 std"}
 DEFAULT_NAME = "learning_curves.png"
 GRID_POINTS = 200
+#: Characters per line of a legend entry and of the title: wider would be cut at the edges.
+LEGEND_WIDTH, TITLE_WIDTH = 100, 70
 WINDOW = 100
 #: Settings named in a run's label where they differ from the default (PSADPG's critic always).
 VARIANT_KEYS = ("store", "twin_critics", "ent_coef", "target_entropy_ratio", "double", "dueling")
@@ -162,7 +165,7 @@ def _draw(groups: dict[str, list[Run]], band: str, metric: str, title: str | Non
     ax, legend = fig.add_subplot(), None
     for label, members in groups.items():
         if len(members) == 1:
-            ax.plot(members[0].steps, members[0].values, label=label)
+            ax.plot(members[0].steps, members[0].values, label=textwrap.fill(label, LEGEND_WIDTH))
             continue
         lo, hi = max(r.steps[0] for r in members), min(r.steps[-1] for r in members)
         if hi < lo:
@@ -173,14 +176,15 @@ def _draw(groups: dict[str, list[Run]], band: str, metric: str, title: str | Non
         ys = np.stack([np.interp(grid, r.steps, r.values) for r in members])
         mean, std = ys.mean(0), ys.std(0)
         what = "seeds" if len({r.seed for r in members} - {None}) == len(members) else "runs"
-        (line,) = ax.plot(grid, mean, label=f"{label}: mean of {len(members)} {what}")
+        entry = textwrap.fill(f"{label}: mean of {len(members)} {what}", LEGEND_WIDTH)
+        (line,) = ax.plot(grid, mean, label=entry)
         spread = {"minmax": (ys.min(0), ys.max(0)), "std": (mean - std, mean + std)}.get(band)
         if spread:
             ax.fill_between(grid, *spread, color=line.get_color(), alpha=0.2, linewidth=0)
             legend = f"shaded: {BAND_TITLES[band]} across seeds"
     fig.legend(title=legend, fontsize="small", loc="outside lower center")
     ax.set(xlabel="environment steps", ylabel=f"mean {metric} of the last {WINDOW} episodes")
-    ax.set_title(title or "")
+    ax.set_title(textwrap.fill(title or "", TITLE_WIDTH))
     ax.grid(alpha=0.3)
     return fig
 

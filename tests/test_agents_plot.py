@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from agents import plot
@@ -162,6 +163,25 @@ def test_sb3_runs_are_labelled_by_what_their_summary_records(tmp_path, figures):
         "TD3, MinAtar/Breakout-v1": 2,  # the defaults are not named
         "TD3 (SimplexTD3Policy, simplex_floor, ent_coef 0.15), MinAtar/Breakout-v1": 2,
     }
+
+
+def test_long_labels_and_titles_are_wrapped_inside_the_figure(tmp_path, figures):
+    """An SB3 variant's label (every flag its summary records) and a long title fit the
+    figure's width instead of being cut at its edges."""
+    config = {"policy": "SimplexTD3Policy", "simplex_floor": True, "ent_coef": "auto_0.15"}
+    config |= {"simplex_entropy_target": True, "target_entropy_ratio": 0.6}
+    runs = [
+        write_run(tmp_path / f"s{s}", [0, 1], [s, s], algo="TD3", seed=s, **config) for s in (0, 1)
+    ]
+    runs.append(write_run(tmp_path / "dqn", [0, 1], [0, 1], algo="DQN"))
+    plot_runs(runs, tmp_path / "c.png", title="learned against fixed entropy coefficients " * 3)
+    fig = figures[0]
+    canvas = FigureCanvasAgg(fig)  # laid out and drawn as savefig drew it
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    for artist in (fig.legends[0], fig.axes[0].title):
+        box = artist.get_window_extent(renderer)
+        assert fig.bbox.x0 <= box.x0 and box.x1 <= fig.bbox.x1, (artist, box, fig.bbox)
 
 
 def test_single_run_drawn_as_its_curve(tmp_path, figures):
