@@ -57,7 +57,9 @@ class Learner:
 
 def _screen(label: str, algo: str, flags: str) -> Learner:
     """A learner of issue 24's screening: ``saei-train psadpg``, or SB3's ``TD3`` or ``SAC``."""
-    rate = {"psadpg": 2400, "TD3": 1750, "SAC": 3600}[algo]  # measured in the screening
+    # seconds per 100000 frames: PSADPG as the screening measured it beside other work; the SB3
+    # seeds as one of two processes on Breakout (docs/minatar.md, "Budget and how to continue")
+    rate = {"psadpg": 2400, "TD3": 1250, "SAC": 1650}[algo]
     kind: Literal["ours", "sb3"] = "ours" if algo == "psadpg" else "sb3"
     return Learner(label, kind, algo, tuple(shlex.split(flags)), 3, rate, SCREEN_GAMES, probe=True)
 
