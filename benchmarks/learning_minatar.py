@@ -87,7 +87,7 @@ LEARNERS = {
     # the screening's best, confirmed with five seeds on every game (one seed per process:
     # --seeds S). Its rate, in s of one core per 100000 frames for three seeds, from the
     # confirmation (three processes on two cores): 1330 on SpaceInvaders, 1760 on Seaquest,
-    # 1890 on Asterix (those two partly beside CI checks); the slower games' 1800, for five
+    # 1890 on Asterix (those two partly beside CI checks): the slower games' 1800, scaled to five
     "psadpg-exp-ent0.6": dataclasses.replace(
         _screen("PSADPG expected + alpha auto (0.6 log n)", "psadpg", AUTO_06),
         games=GAMES,
