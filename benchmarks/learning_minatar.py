@@ -271,7 +271,10 @@ def main(argv: list[str] | None = None) -> None:
     if not args.no_report:
         print(report(args, timings))
     if failed:
-        sys.exit(f"failed parts: {', '.join(failed)} (their output: {args.out / 'logs'})")
+        sys.exit(
+            f"parts not finished: {', '.join(failed)} (failed or interrupted, as printed above; "
+            f"their output: {args.out / 'logs'}; the same command resumes them)"
+        )
 
 
 if __name__ == "__main__":

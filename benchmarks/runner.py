@@ -15,6 +15,7 @@ import contextlib
 import json
 import math
 import shlex
+import signal
 import subprocess
 import sys
 import time
@@ -87,6 +88,21 @@ def part_commands(
                 yield [*argv, "--episodes", str(episodes), "--max-steps", str(max_steps)]
 
 
+def ended_by(code: int) -> str:
+    """How a command that exited with the non-zero ``code`` ended: ``interrupted (SIGTERM)``
+    for a signal (``-15``, or ``143`` from a command that saved and exited as ``saei-train``
+    and ``minatar_sb3.py`` do; such a part resumes on a rerun), else ``failed (exit N)``.
+
+    Example:
+        >>> ended_by(143), ended_by(-2), ended_by(3)
+        ('interrupted (SIGTERM)', 'interrupted (SIGINT)', 'failed (exit 3)')
+    """
+    signum = -code if code < 0 else code - 128
+    if signum in {s.value for s in signal.Signals}:
+        return f"interrupted ({signal.Signals(signum).name})"
+    return f"failed (exit {code})"
+
+
 def _run_part(name: str, commands: Iterable[Sequence[str]], logs: Path | None) -> float | None:
     """Run ``commands`` in order; the wall seconds, or ``None`` at the first that fails."""
     start, log = time.perf_counter(), logs / f"{name.replace(' ', '_')}.log" if logs else None
@@ -94,8 +110,8 @@ def _run_part(name: str, commands: Iterable[Sequence[str]], logs: Path | None) -
         for argv in commands:
             print(f"[{name}] $ {shlex.join(['python', *argv[1:]])}", flush=True)
             merged = subprocess.STDOUT if out else None
-            if subprocess.run(argv, stdout=out, stderr=merged).returncode:
-                print(f"[failed] {name}", flush=True)
+            if code := subprocess.run(argv, stdout=out, stderr=merged).returncode:
+                print(f"[{ended_by(code)}] {name}", flush=True)
                 return None
     print(f"[done] {name}: {time.perf_counter() - start:.0f} s", flush=True)
     return time.perf_counter() - start
@@ -105,7 +121,8 @@ def run_parts(
     parts: Mapping[str, Iterable[Sequence[str]]], jobs: int = 1, logs: Path | None = None
 ) -> tuple[dict[str, float], list[str]]:
     """Run each part's commands, ``jobs`` parts at a time (output in ``logs/NAME.log``); the wall
-    seconds of each part that ended well, and the names of those that failed. On Ctrl-C no
+    seconds of each part that ended well, and the names of those that failed or were
+    interrupted (each printed as :func:`ended_by` says). On Ctrl-C no
     further part starts, then ``KeyboardInterrupt`` goes on. Threads even for ``jobs=1``: in
     the main thread, ``subprocess.run`` kills its command 0.25 s after a Ctrl-C, mid-save.
 

@@ -169,6 +169,17 @@ def test_run_parts_stops_a_part_at_its_first_failing_command_and_runs_the_others
     assert sorted(p.name for p in (tmp_path / "logs").iterdir()) == ["a.log", "b.log"]
 
 
+def test_run_parts_tells_an_interrupted_part_from_a_failed_one(capsys):
+    killed = [sys.executable, "-c", "import os, signal; os.kill(os.getpid(), signal.SIGTERM)"]
+    saved = [sys.executable, "-c", "raise SystemExit(130)"]  # saved its checkpoint, as saei-train
+    broken = [sys.executable, "-c", "raise SystemExit(3)"]
+    seconds, failed = runner.run_parts({"k": [killed], "s": [saved], "b": [broken]})
+    assert seconds == {} and failed == ["k", "s", "b"]
+    out = capsys.readouterr().out
+    assert "[interrupted (SIGTERM)] k" in out and "[interrupted (SIGINT)] s" in out
+    assert "[failed (exit 3)] b" in out and "[failed]" not in out
+
+
 def row(final, drop, budget=100_000):
     return {"budget": budget, "final": final, "drop": drop, "spread": float(np.std(final))}
 
