@@ -120,10 +120,10 @@ def claims(rows: dict[tuple[str, str], Row], full: int, learner: str, label: str
 
 
 def eval_note(row: Row) -> str:
-    """The comment a table row gets when its evaluations are not of every seed at its budget.
+    """What a table row's evaluations lack: not every seed, or not at the row's budget.
 
     >>> eval_note({"budget": 100000, "seeds": 3, "greedy": [1.0, 2.0], "eval_steps": [500000]})
-    ' <!-- evaluated at 500000; 2 of 3 seeds evaluated, the others mid-stage -->'
+    'evaluated at 500000; 2 of 3 seeds evaluated, the others mid-stage'
     """
     notes = []
     if row["eval_steps"] and row["eval_steps"] != [row["budget"]]:
@@ -132,7 +132,7 @@ def eval_note(row: Row) -> str:
         notes.append(
             f"{len(row['greedy'])} of {row['seeds']} seeds evaluated, the others mid-stage"
         )
-    return f" <!-- {'; '.join(notes)} -->" if notes else ""
+    return "; ".join(notes)
 
 
 def table(rows: dict[tuple[str, str], Row], labels: dict[str, str]) -> list[str]:
@@ -145,10 +145,10 @@ def table(rows: dict[tuple[str, str], Row], labels: dict[str, str]) -> list[str]
         + [mean_std(r["drop"])]
         for (g, lrn), r in rows.items()
     ]
-    lines = markdown(header, cells)
-    out = lines[:2] + [
-        line + eval_note(r) for line, r in zip(lines[2:], rows.values(), strict=True)
-    ]
+    out = markdown(header, cells)
+    notes = [f"{g} {labels[lrn]}: {note}" for (g, lrn), r in rows.items() if (note := eval_note(r))]
+    if notes:  # below the table, where a rendered page shows them (an HTML comment hides them)
+        out += ["", "Evaluations not of every seed at the row's budget: " + "; ".join(notes) + "."]
     cut = [
         f"{g} {labels[lrn]} {m} {n} of {of}"
         for (g, lrn), r in rows.items()

@@ -233,11 +233,15 @@ def test_the_report_reads_the_runs_at_their_equal_budget_and_judges_the_claims(t
     lines = text.splitlines()
     assert lines[2] == (
         "| Breakout | PSADPG (one-hot) | 2 | 3000 | 3.05 ± 0.05 | 2.00 | 1.00 | 0.05 | 0.05 "
-        "| 0.00 ± 0.00 | <!-- 1 of 2 seeds evaluated, the others mid-stage -->"
+        "| 0.00 ± 0.00 |"
     )
     assert lines[3] == (
         "| Breakout | DQN | 2 | 3000 | 3.60 ± 0.10 | 4.00 ± 0.00 | 3.00 ± 0.00 | 0.10 | 0.10 "
-        "| 0.40 ± 0.10 | <!-- evaluated at 3000,4000 -->"
+        "| 0.40 ± 0.10 |"
+    )
+    assert (
+        "Evaluations not of every seed at the row's budget: Breakout PSADPG (one-hot): 1 of 2 "
+        "seeds evaluated, the others mid-stage; Breakout DQN: evaluated at 3000,4000." in lines
     )
     assert "cut at their step cap (the policy stalled): Breakout DQN greedy 4 of 20." in text
     assert '"**: holds at this budget (3000 frames of 500000)' in text  # more stable
@@ -257,7 +261,7 @@ def test_the_late_spread_averages_the_last_fifth_so_a_final_spike_counts_less(tm
     assert rows["psadpg"]["spread"] == pytest.approx(0.5)
     assert rows["psadpg"]["late"] == pytest.approx([3.0, 3.14])
     assert rows["psadpg"]["late_spread"] == pytest.approx(0.07)
-    header, _, line = report.table({("Breakout", "psadpg"): rows["psadpg"]}, {"psadpg": "P"})
+    header, _, line = report.table({("Breakout", "psadpg"): rows["psadpg"]}, {"psadpg": "P"})[:3]
     assert "| spread over seeds | late spread | largest drop after peak |" in header
     assert "| 0.50 | 0.07 | 0.00 ± 0.00 |" in line
 
