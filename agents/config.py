@@ -180,8 +180,12 @@ class PSADPGConfig(CommonConfig):
             ``w ~ U[0, 1]`` per sampled transition).
         actor_lr: the actor's learning rate; 0 means ``lr``.
         twin_critics: two critic heads on one encoder, the target their minimum (TD3's).
-        ent_coef: alpha in the actor's ``Q(s, mu(s)) + alpha * H(mu(s))`` (and the soft target):
-            ``"0"`` (the paper), a number >= 0, or ``"auto"`` (learned per seed, SAC's rule).
+        ent_coef: alpha in the actor's ``Q(s, mu(s)) + alpha * H(mu(s))``: ``"0"`` (the paper),
+            a number >= 0, or ``"auto"`` (learned per seed, SAC's rule). The target gets the
+            soft value ``mu'(s') . q'(s') + alpha * H(mu'(s'))`` too, as SAC's: the critic then
+            estimates the entropy-regularised return that the actor ascends, so the actor values
+            the entropy of later steps as well as this one's (with a hard target the bonus would
+            count at this step only).
         target_entropy_ratio: ``ent_coef="auto"``'s target entropy over ``log(n)``, in (0, 1].
 
     Example:

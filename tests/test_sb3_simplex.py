@@ -15,7 +15,7 @@ import saei
 from saei.simplex import normalize
 
 sb3 = pytest.importorskip("saei.integrations.sb3_simplex")
-from stable_baselines3 import SAC, TD3  # noqa: E402
+from stable_baselines3 import DDPG, SAC, TD3  # noqa: E402
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor  # noqa: E402
 
 from saei.integrations.sb3 import OneHotReplayBuffer  # noqa: E402
@@ -206,8 +206,10 @@ class TinyTorso(BaseFeaturesExtractor):
         return self.net(obs)
 
 
-@pytest.mark.parametrize("algo, cls", [(TD3, SimplexTD3Policy), (SAC, SimplexSACPolicy)])
-def test_both_policies_train_with_one_hot_replay_and_a_custom_torso_and_reload(algo, cls, tmp_path):
+@pytest.mark.parametrize(
+    "algo, cls", [(TD3, SimplexTD3Policy), (DDPG, SimplexTD3Policy), (SAC, SimplexSACPolicy)]
+)
+def test_the_policies_train_with_one_hot_replay_and_a_custom_torso_and_reload(algo, cls, tmp_path):
     env = saei.make("CartPole-v1")
     model = algo(
         cls,

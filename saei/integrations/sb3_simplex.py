@@ -332,6 +332,13 @@ class SimplexActor(Actor):
 class SimplexTD3Policy(TD3Policy):
     """TD3 / DDPG policy: :class:`SimplexActor` and :class:`SimplexCritic` critics.
 
+    Exploration: SB3's TD3 and DDPG take their noise from ``action_noise``, not from
+    the policy, so pass :class:`SimplexFloorNoise` (the best exploration measured on
+    CartPole; on MinAtar with ``ent_coef="auto_0.15"``, ``target_entropy_ratio=0.6`` and
+    :class:`SimplexEntropyTarget`: docs/third_party.md). Without it only the env's
+    categorical draw explores: a median greedy return of 181.6 on CartPole against the
+    floor's 293.0.
+
     Args:
         *args: as SB3's ``TD3Policy``.
         task_action_space: the task env's action space (default ``Discrete(n)``).
