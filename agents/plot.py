@@ -1,11 +1,14 @@
-"""``saei-plot DIR... [--out FILE] [--metric NAME] [--title T] [--band minmax|std|none]``.
+"""``saei-plot DIR... [--out FILE] [--metric NAME] [--title T] [--band minmax|std|none]
+[--labels L...]``.
 
 Draws against env steps the mean of the last 100 episodes' ``--metric`` (a column of each
 run's ``metrics.csv``, default ``return`` as in the paper's Figures 3 and 4; empty cells left
 out). Runs are grouped by algorithm variant and env id as ``summary.json`` says; a run without
 one yet is known by its folder name (:data:`agents.config.RUN_NAME`) and joins the one group of
 its algorithm and env, if there is exactly one. A group of several runs is drawn as their mean
-on a grid of 200 steps that every run reached, with a band across them. Bad input: one line
+on a grid of 200 steps that every run reached, with a band across them. ``--labels`` names the
+groups in the legend instead, one label per group in the order their first runs are given
+(for runs whose summary does not record what tells them apart). Bad input: one line
 ``saei-plot: error: ...`` on stderr, exit status 2, nothing created.
 """
 
@@ -16,7 +19,7 @@ import json
 import os
 import sys
 import textwrap
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any, Literal, NamedTuple, NoReturn, get_args
 
@@ -196,12 +199,14 @@ def plot_runs(
     band: Band = "minmax",
     metric: str = "return",
     note: Callable[[str], None] = lambda message: None,
+    labels: Sequence[str] | None = None,
 ) -> dict[str, int]:
     """Draw the runs in ``run_dirs`` (each once) into ``out``; returns the runs drawn per group.
 
     ``band`` is the band across a group's runs, ``metric`` the column drawn, ``out`` as
-    :func:`resolve_out`, ``note`` as :func:`load_run`. Raises :class:`PlotError` on bad input,
-    having written nothing.
+    :func:`resolve_out`, ``note`` as :func:`load_run`; ``labels``, if given, name the groups in
+    the order their first runs come, one distinct label each. Raises :class:`PlotError` on bad
+    input, having written nothing.
 
     Example:
         >>> import tempfile
@@ -218,14 +223,16 @@ def plot_runs(
     if not runs:
         raise PlotError(f"no finished episodes with a {metric} in any of the runs")
     keys = [(r.algo, (r.env_id or "").replace("/", "-")) for r in runs]
-    labels: dict[tuple[str | None, str], set[str]] = {}  # the variants of each algo and env
+    variants: dict[tuple[str | None, str], set[str]] = {}  # the labels of each algo and env
     for r, key in zip(runs, keys, strict=True):
         if r.from_summary:
-            labels.setdefault(key, set()).add(r.label)
+            variants.setdefault(key, set()).add(r.label)
     groups: dict[str, list[Run]] = {}
     for r, key in zip(runs, keys, strict=True):
-        same = set() if r.from_summary else labels.get(key, set())
+        same = set() if r.from_summary else variants.get(key, set())
         groups.setdefault(next(iter(same)) if len(same) == 1 else r.label, []).append(r)
+    if labels is not None:
+        groups = _relabel(groups, list(labels))
     fig = _draw(groups, band, metric, title)
     tmp = path.with_name(f".saei-plot-{os.getpid()}.tmp")  # short: path.name may be at NAME_MAX
     try:  # all or nothing: under a temporary name, then renamed
@@ -236,6 +243,17 @@ def plot_runs(
     finally:
         tmp.unlink(missing_ok=True)
     return {label: len(members) for label, members in groups.items()}
+
+
+def _relabel(groups: dict[str, list[Run]], labels: list[str]) -> dict[str, list[Run]]:
+    if len(labels) != len(groups):
+        have = "; ".join(groups)
+        raise PlotError(
+            f"{len(groups)} groups to label, {len(labels)} labels given; groups: {have}"
+        )
+    if len(set(labels)) < len(labels):
+        raise PlotError(f"the labels must differ, received {', '.join(map(repr, labels))}")
+    return dict(zip(labels, groups.values(), strict=True))
 
 
 def _note(message: str) -> None:
@@ -264,13 +282,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--metric", default="return", help="column of metrics.csv to draw")
     parser.add_argument("--title", default=None)
     parser.add_argument("--band", choices=BANDS, default="minmax")
+    parser.add_argument(
+        "--labels", nargs="+", default=None, help="legend names of the groups, in order"
+    )
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, or a usage error already printed
         return int(exc.code or 0)
     try:
         out = resolve_out(args.out)
-        counts = plot_runs(args.dirs, out, args.title, args.band, args.metric, _note)
+        counts = plot_runs(args.dirs, out, args.title, args.band, args.metric, _note, args.labels)
     except PlotError as exc:
         print(f"saei-plot: error: {exc}", file=sys.stderr)
         return 2

@@ -165,6 +165,40 @@ def test_sb3_runs_are_labelled_by_what_their_summary_records(tmp_path, figures):
     }
 
 
+def test_labels_name_the_groups_in_the_order_their_runs_come(tmp_path, figures, capsys):
+    """Two variants whose summaries do not tell them apart (an older SB3 summary records no
+    config) are named by --labels, in the order their first runs are given."""
+    a = write_run(tmp_path / "a", [0, 1], [1.0, 2.0], algo="TD3", env="MinAtar/Breakout-v1")
+    b = write_run(tmp_path / "b", [0, 1], [3.0, 4.0], algo="TD3", env="MinAtar/Breakout-v1", seed=1)
+    c = write_run(
+        tmp_path / "c", [0, 1], [5.0, 6.0], algo="TD3", env="MinAtar/Breakout-v1", ent_coef=0.15
+    )
+    out = tmp_path / "c.png"
+    assert (
+        main([str(c), str(a), str(b), "--labels", "fixed 0.15", "no bonus", "--out", str(out)]) == 0
+    )
+    assert capsys.readouterr().out.strip() == f"wrote {out}: fixed 0.15 (1 run), no bonus (2 runs)"
+    labels = [line.get_label() for line in figures[0].axes[0].lines]
+    assert labels == ["fixed 0.15", "no bonus: mean of 2 seeds"]
+
+
+@pytest.mark.parametrize(
+    "labels, match",
+    [
+        (["one"], "2 groups to label, 1 labels given; groups: PSADPG (concat critic), "),
+        (["x", "y", "z"], "2 groups to label, 3 labels given"),
+        (["same", "same"], "the labels must differ, received 'same', 'same'"),
+    ],
+)
+def test_bad_labels_are_one_line_and_write_nothing(tmp_path, capsys, labels, match):
+    a = write_run(tmp_path / "a", [0, 1], [1.0, 2.0])
+    b = write_run(tmp_path / "b", [0, 1], [1.0, 2.0], env="CartPole-v1")
+    out = tmp_path / "c.png"
+    assert main([str(a), str(b), "--labels", *labels, "--out", str(out)]) == 2
+    assert match in err_line(capsys)
+    assert not out.exists()
+
+
 def test_long_labels_and_titles_are_wrapped_inside_the_figure(tmp_path, figures):
     """An SB3 variant's label (every flag its summary records) and a long title fit the
     figure's width instead of being cut at its edges."""
@@ -541,7 +575,7 @@ def err_line_of(err: str) -> str:
 def test_help(capsys):
     assert main(["--help"]) == 0
     out = capsys.readouterr().out
-    assert "--band" in out and "--out" in out and "--metric" in out
+    assert "--band" in out and "--out" in out and "--metric" in out and "--labels" in out
 
 
 def test_plot_runs_contract(tmp_path, run):
