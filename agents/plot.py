@@ -8,7 +8,8 @@ one yet is known by its folder name (:data:`agents.config.RUN_NAME`) and joins t
 its algorithm and env, if there is exactly one. A group of several runs is drawn as their mean
 on a grid of 200 steps that every run reached, with a band across them. ``--labels`` names the
 groups in the legend instead, one label per group in the order their first runs are given
-(for runs whose summary does not record what tells them apart). Bad input: one line
+(for runs whose summary does not record what tells them apart; a group of several runs reads
+``LABEL: mean of N seeds``). Bad input: one line
 ``saei-plot: error: ...`` on stderr, exit status 2, nothing created.
 """
 
@@ -159,6 +160,11 @@ def resolve_out(out: str | Path) -> Path:
     return path
 
 
+def _shown(text: str, width: int) -> str:
+    """``text`` wrapped to ``width``, its ``$`` literal (matplotlib reads ``$...$`` as maths)."""
+    return textwrap.fill(text, width).replace("$", r"\$")
+
+
 def _draw(groups: dict[str, list[Run]], band: str, metric: str, title: str | None) -> Any:
     """The figure: one curve per group, a group of several runs as their mean and band."""
     from matplotlib.figure import Figure
@@ -168,7 +174,7 @@ def _draw(groups: dict[str, list[Run]], band: str, metric: str, title: str | Non
     ax, legend = fig.add_subplot(), None
     for label, members in groups.items():
         if len(members) == 1:
-            ax.plot(members[0].steps, members[0].values, label=textwrap.fill(label, LEGEND_WIDTH))
+            ax.plot(members[0].steps, members[0].values, label=_shown(label, LEGEND_WIDTH))
             continue
         lo, hi = max(r.steps[0] for r in members), min(r.steps[-1] for r in members)
         if hi < lo:
@@ -179,15 +185,16 @@ def _draw(groups: dict[str, list[Run]], band: str, metric: str, title: str | Non
         ys = np.stack([np.interp(grid, r.steps, r.values) for r in members])
         mean, std = ys.mean(0), ys.std(0)
         what = "seeds" if len({r.seed for r in members} - {None}) == len(members) else "runs"
-        entry = textwrap.fill(f"{label}: mean of {len(members)} {what}", LEGEND_WIDTH)
+        entry = _shown(f"{label}: mean of {len(members)} {what}", LEGEND_WIDTH)
         (line,) = ax.plot(grid, mean, label=entry)
         spread = {"minmax": (ys.min(0), ys.max(0)), "std": (mean - std, mean + std)}.get(band)
         if spread:
             ax.fill_between(grid, *spread, color=line.get_color(), alpha=0.2, linewidth=0)
             legend = f"shaded: {BAND_TITLES[band]} across seeds"
     fig.legend(title=legend, fontsize="small", loc="outside lower center")
-    ax.set(xlabel="environment steps", ylabel=f"mean {metric} of the last {WINDOW} episodes")
-    ax.set_title(textwrap.fill(title or "", TITLE_WIDTH))
+    ylabel = _shown(f"mean {metric} of the last {WINDOW} episodes", LEGEND_WIDTH)
+    ax.set(xlabel="environment steps", ylabel=ylabel)
+    ax.set_title(_shown(title or "", TITLE_WIDTH))
     ax.grid(alpha=0.3)
     return fig
 
@@ -232,7 +239,7 @@ def plot_runs(
         same = set() if r.from_summary else variants.get(key, set())
         groups.setdefault(next(iter(same)) if len(same) == 1 else r.label, []).append(r)
     if labels is not None:
-        groups = _relabel(groups, list(labels))
+        groups = _relabel(groups, labels)
     fig = _draw(groups, band, metric, title)
     tmp = path.with_name(f".saei-plot-{os.getpid()}.tmp")  # short: path.name may be at NAME_MAX
     try:  # all or nothing: under a temporary name, then renamed
@@ -245,13 +252,16 @@ def plot_runs(
     return {label: len(members) for label, members in groups.items()}
 
 
-def _relabel(groups: dict[str, list[Run]], labels: list[str]) -> dict[str, list[Run]]:
+def _relabel(groups: dict[str, list[Run]], labels: Sequence[str]) -> dict[str, list[Run]]:
+    if isinstance(labels, str):
+        raise PlotError(f"labels must be a sequence of strings, not one string: {labels!r}")
     if len(labels) != len(groups):
         have = "; ".join(groups)
-        raise PlotError(
-            f"{len(groups)} groups to label, {len(labels)} labels given; groups: {have}"
-        )
-    if len(set(labels)) < len(labels):
+        raise PlotError(f"{len(groups)} group(s) to label, {len(labels)} label(s) given: {have}")
+    for label in labels:  # matplotlib leaves a blank or "_..." label out of the legend
+        if not label.strip() or label.startswith("_") or "\n" in label:
+            raise PlotError(f"a label must be one line, not blank, not '_...': {label!r}")
+    if len({" ".join(label.split()) for label in labels}) < len(labels):  # as the legend wraps
         raise PlotError(f"the labels must differ, received {', '.join(map(repr, labels))}")
     return dict(zip(labels, groups.values(), strict=True))
 
@@ -283,7 +293,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--title", default=None)
     parser.add_argument("--band", choices=BANDS, default="minmax")
     parser.add_argument(
-        "--labels", nargs="+", default=None, help="legend names of the groups, in order"
+        "--labels",
+        nargs="+",
+        default=None,
+        help="legend names of the groups, in the order of their first runs (after the dirs)",
     )
     try:
         args = parser.parse_args(argv)

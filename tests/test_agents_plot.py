@@ -185,9 +185,13 @@ def test_labels_name_the_groups_in_the_order_their_runs_come(tmp_path, figures, 
 @pytest.mark.parametrize(
     "labels, match",
     [
-        (["one"], "2 groups to label, 1 labels given; groups: PSADPG (concat critic), "),
-        (["x", "y", "z"], "2 groups to label, 3 labels given"),
+        (["one"], "2 group(s) to label, 1 label(s) given: PSADPG (concat critic), Acrobot-v1; "),
+        (["x", "y", "z"], "2 group(s) to label, 3 label(s) given"),
         (["same", "same"], "the labels must differ, received 'same', 'same'"),
+        (["a  b", "a b"], "the labels must differ, received 'a  b', 'a b'"),  # one in the legend
+        (["", "b"], "a label must be one line, not blank, not '_...': ''"),
+        (["_hidden", "b"], "a label must be one line, not blank, not '_...': '_hidden'"),
+        (["a\nb", "c"], "a label must be one line, not blank, not '_...': 'a\\nb'"),
     ],
 )
 def test_bad_labels_are_one_line_and_write_nothing(tmp_path, capsys, labels, match):
@@ -197,6 +201,23 @@ def test_bad_labels_are_one_line_and_write_nothing(tmp_path, capsys, labels, mat
     assert main([str(a), str(b), "--labels", *labels, "--out", str(out)]) == 2
     assert match in err_line(capsys)
     assert not out.exists()
+
+
+def test_labels_as_one_string_are_refused(tmp_path):
+    a = write_run(tmp_path / "a", [0, 1], [1.0, 2.0])
+    with pytest.raises(PlotError, match="labels must be a sequence of strings, not one string"):
+        plot_runs([a], tmp_path / "c.png", labels="AB")
+    assert not (tmp_path / "c.png").exists()
+
+
+def test_dollar_signs_are_drawn_as_written_not_as_maths(tmp_path, figures):
+    """matplotlib reads $...$ as mathtext (and fails on bad mathtext): labels and titles are
+    text, so their $ are escaped."""
+    a = write_run(tmp_path / "a", [0, 1], [1.0, 2.0])
+    assert plot_runs([a], tmp_path / "c.png", title="cost in $, $x^$", labels=["$5 $bad^$"])
+    ax = figures[0].axes[0]
+    assert ax.get_title() == r"cost in \$, \$x^\$"
+    assert ax.lines[0].get_label() == r"\$5 \$bad^\$"
 
 
 def test_long_labels_and_titles_are_wrapped_inside_the_figure(tmp_path, figures):
