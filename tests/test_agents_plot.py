@@ -166,7 +166,7 @@ def test_sb3_runs_are_labelled_by_what_their_summary_records(tmp_path, figures):
 
 
 def test_labels_name_the_groups_in_the_order_their_runs_come(tmp_path, figures, capsys):
-    """Two variants whose summaries do not tell them apart (an older SB3 summary records no
+    """Two variants of one algorithm and env (as the TD3 runs whose older summaries record no
     config) are named by --labels, in the order their first runs are given."""
     a = write_run(tmp_path / "a", [0, 1], [1.0, 2.0], algo="TD3", env="MinAtar/Breakout-v1")
     b = write_run(tmp_path / "b", [0, 1], [3.0, 4.0], algo="TD3", env="MinAtar/Breakout-v1", seed=1)
